@@ -1,0 +1,1 @@
+"""torch_sfa: Slow Feature Analysis as fit/forward PyTorch modules."""
