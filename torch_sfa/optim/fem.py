@@ -1,0 +1,336 @@
+"""Fitness Expectation Maximization (Wierstra et al. 2008; thesis Algorithm 2), batched.
+
+Functional core in evotorch's style: ``fem_init`` -> :class:`FEMState`, ``fem_ask``,
+``fem_tell``. Leading dims of the center are independent searches that share nothing but
+the batch. ``tell`` is online: the P told samples are processed one after another (a
+Python loop of length P over batched tensors), each ranked against the window of the last
+``window`` fitnesses (itself included, as PyBrain does) by :func:`window_utility`.
+
+Per sample z with utility u (mean first, then the covariance around the *new* mean, as
+PyBrain orders them)::
+
+    x     <- x + forget * u * (z - x)
+    Sigma <- (1 - cov_forget * u) Sigma + cov_forget * u * inflation * (z - x)(z - x)^T
+
+Sigma is a convex combination of an SPD matrix and a PSD rank-one term computed as an
+exact outer product, so it stays exactly symmetric and positive definite; ``fem_ask``
+still repairs it (eigenvalue floor) should rounding ever make the Cholesky fail.
+Diagonal mode keeps only the variances and samples with their square root (PyBrain
+samples with sigma as a std but updates it as a variance; we don't).
+
+Constant fitness (all ties) gives every sample the same mid utility (see ``shaping``): the
+mean random-walks and the covariance widens slowly (std x ~2.2 per 1000 samples with the
+defaults) instead of freezing, which is what a Pong policy with zero reward everywhere needs.
+
+Defaults (tuned; PyBrain's window 50, forget 0.1, top 0.5, inflation 1.2 collapse
+prematurely in 10-D: 0 of 5 seeds reach 1e-6 on the sphere). The fix is a covariance
+learning rate (``cov_forget`` 0.035) well below the mean's (``forget`` 0.25): the mean may
+follow good samples quickly while the covariance, which every high-utility sample shrinks
+by about (1 - forget u)^2, forgets slowly; ``inflation`` 1.4 (PyBrain hard-codes 1.2) then
+balances that shrinkage. Measured from U[-5, 5]^10, cov 4I, popsize 1: the center reaches
+f < 1e-6 on the 10-D sphere in 3547 evaluations (median, max 3805, 100 of 100 seeds), on a
+rotated ellipsoid of condition 100 in 4196 (median, max 4481, 50 of 50). Larger
+``cov_forget`` is faster when it works but falls off a cliff (0.05: 1 in 100 seeds stalls).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import torch
+from torch import Tensor
+
+from .shaping import _check_top_fraction, _cumulative_table, _tied_utility
+
+__all__ = ["FEMState", "fem_init", "fem_ask", "fem_tell", "DEFAULTS", "PYBRAIN"]
+
+DEFAULTS = dict(window=50, forget=0.25, cov_forget=0.035, top_fraction=0.5, inflation=1.4, warmup=2)
+"""Our defaults (see the module docstring)."""
+PYBRAIN = dict(window=50, forget=0.1, cov_forget=0.1, top_fraction=0.5, inflation=1.2, warmup=50)
+"""A faithful setting of PyBrain's FEM (no update until the window is full)."""
+
+
+class FEMState(NamedTuple):
+    """State of a batch of FEM searches; all fields are tensors."""
+
+    center: Tensor  # (..., d)
+    cov: Tensor  # (..., d, d); diagonal mode: only the diagonal is nonzero
+    window: Tensor  # (..., N) last N fitnesses, ring buffer
+    count: Tensor  # () int64: fitnesses told so far (fill = min(count, N))
+    forget: Tensor  # () mean learning rate
+    cov_forget: Tensor  # () covariance learning rate
+    top_fraction: Tensor  # ()
+    inflation: Tensor  # () factor on the rank-one covariance term
+    warmup: Tensor  # () int64: no update before this many fitnesses were told
+    min_std: Tensor  # () lower bound on the RMS std (0: none)
+    diagonal: Tensor  # () bool
+
+
+def fem_init(
+    center: Tensor,
+    cov: Tensor | None = None,
+    std: float | Tensor | None = None,
+    *,
+    window: int = DEFAULTS["window"],
+    forget: float = DEFAULTS["forget"],
+    cov_forget: float | None = DEFAULTS["cov_forget"],
+    top_fraction: float = DEFAULTS["top_fraction"],
+    inflation: float = DEFAULTS["inflation"],
+    warmup: int = DEFAULTS["warmup"],
+    diagonal: bool = False,
+    min_std: float | None = None,
+) -> FEMState:
+    """Start searches at ``center`` (..., d) with covariance ``cov`` or isotropic ``std``.
+
+    ``cov`` may be (d, d) / (..., d, d), or (d,) / (..., d) variances; ``std`` a scalar or
+    (..., d). Neither: std 1. ``cov_forget=None`` uses ``forget``. ``warmup``: fitnesses to
+    collect before the first update (ranking needs 2; PyBrain waits for a full window).
+    ``min_std`` bounds the RMS standard deviation sqrt(trace(Sigma) / d) from below
+    (useful for noisy RL fitness; off by default). The state has the center's dtype.
+    """
+    name = "fem_init"
+    center = torch.as_tensor(center)
+    if not center.is_floating_point():
+        center = center.to(torch.get_default_dtype())
+    if center.ndim < 1 or center.shape[-1] < 1:
+        raise ValueError(f"{name}: center must have shape (..., d) with d >= 1, got {center.shape}")
+    if not torch.isfinite(center).all():
+        raise ValueError(f"{name}: center must be finite")
+    if int(window) < 2:
+        raise ValueError(f"{name}: window must be an int >= 2, got {window}")
+    _check_top_fraction(top_fraction, name)
+    cf = forget if cov_forget is None else cov_forget
+    for key, val in (("forget", forget), ("cov_forget", cf)):
+        if not 0.0 < float(val) < 1.0:
+            raise ValueError(f"{name}: {key} must be in (0, 1), got {val}")
+    if not 2 <= int(warmup):
+        raise ValueError(f"{name}: warmup must be an int >= 2, got {warmup}")
+    if not float(inflation) > 0.0:
+        raise ValueError(f"{name}: inflation must be > 0, got {inflation}")
+    if min_std is not None and not float(min_std) >= 0.0:
+        raise ValueError(f"{name}: min_std must be >= 0, got {min_std}")
+    if cov is not None and std is not None:
+        raise ValueError(f"{name}: give cov or std, not both")
+    batch, d = center.shape[:-1], center.shape[-1]
+    kw = dict(dtype=center.dtype, device=center.device)
+    eye = torch.eye(d, **kw)
+    if cov is None:
+        s = torch.as_tensor(1.0 if std is None else std, **kw)
+        if s.ndim == 0:
+            s = s.expand(d)
+        if s.shape[-1] != d or not (s > 0).all():
+            raise ValueError(f"{name}: std must be positive, scalar or (..., {d}), got {s.shape}")
+        cov = torch.diag_embed(s**2)
+    else:
+        cov = torch.as_tensor(cov, **kw)
+        if cov.ndim >= 1 and cov.shape[-1] == d and (cov.ndim == 1 or cov.shape[-2:] != (d, d)):
+            cov = torch.diag_embed(cov)
+        if cov.shape[-2:] != (d, d):
+            raise ValueError(f"{name}: cov must be (..., {d}, {d}) or (..., {d}), got {cov.shape}")
+        cov = 0.5 * (cov + cov.transpose(-1, -2))
+        if torch.linalg.cholesky_ex(cov)[1].any():
+            raise ValueError(f"{name}: cov must be symmetric positive definite")
+    cov = cov.expand(*batch, d, d).clone()
+    if diagonal:
+        cov = cov * eye
+    t = lambda v: torch.tensor(float(v), **kw)  # noqa: E731
+    return FEMState(
+        center=center.clone(),
+        cov=cov,
+        window=torch.zeros(*batch, int(window), **kw),
+        count=torch.zeros((), dtype=torch.int64, device=center.device),
+        forget=t(forget),
+        cov_forget=t(cf),
+        top_fraction=t(top_fraction),
+        inflation=t(inflation),
+        warmup=torch.tensor(int(warmup), dtype=torch.int64, device=center.device),
+        min_std=t(0.0 if min_std is None else min_std),
+        diagonal=torch.tensor(bool(diagonal), device=center.device),
+    )
+
+
+def _factor(state: FEMState) -> Tensor:
+    """Lower factor L with L L^T = Sigma (repaired by an eigenvalue floor if needed)."""
+    cov = state.cov
+    if bool(state.diagonal):
+        return torch.diag_embed(torch.diagonal(cov, dim1=-2, dim2=-1).clamp(min=0).sqrt())
+    chol, info = torch.linalg.cholesky_ex(cov)
+    if info.any():
+        vals, vecs = torch.linalg.eigh(0.5 * (cov + cov.transpose(-1, -2)))
+        floor = vals.amax(-1, keepdim=True).clamp(min=1e-300) * torch.finfo(cov.dtype).eps * 10
+        fixed = (vecs * vals.clamp(min=floor).unsqueeze(-2)) @ vecs.transpose(-1, -2)
+        chol = torch.linalg.cholesky(0.5 * (fixed + fixed.transpose(-1, -2)))
+    return chol
+
+
+def fem_ask(
+    state: FEMState,
+    popsize: int = 1,
+    generator: torch.Generator | None = None,
+    *,
+    noise: Tensor | None = None,
+) -> Tensor:
+    """Draw ``popsize`` samples (..., P, d) from the current Gaussians.
+
+    ``noise`` (..., P, d) standard normal draws may be given instead of a generator (e.g. to
+    reproduce one search of a batch on its own).
+    """
+    c = state.center
+    shape = (*c.shape[:-1], int(popsize), c.shape[-1])
+    if noise is None:
+        if int(popsize) < 1:
+            raise ValueError(f"fem_ask: popsize must be >= 1, got {popsize}")
+        noise = torch.randn(shape, generator=generator, dtype=c.dtype, device=c.device)
+    elif tuple(noise.shape) != shape:
+        raise ValueError(f"fem_ask: noise must have shape {shape}, got {tuple(noise.shape)}")
+    return c.unsqueeze(-2) + noise.to(c.dtype) @ _factor(state).transpose(-1, -2)
+
+
+def fem_tell(state: FEMState, samples: Tensor, fitness: Tensor) -> FEMState:
+    """Tell fitnesses (..., P) (higher is better) of ``samples`` (..., P, d), in order."""
+    name = "fem_tell"
+    c = state.center
+    batch, d = c.shape[:-1], c.shape[-1]
+    samples = torch.as_tensor(samples, device=c.device).to(c.dtype)
+    fitness = torch.as_tensor(fitness, device=c.device).to(c.dtype)
+    if samples.ndim != c.ndim + 1 or samples.shape[:-2] != batch or samples.shape[-1] != d:
+        raise ValueError(
+            f"{name}: samples must have shape {(*batch, 'P', d)}, got {tuple(samples.shape)}"
+        )
+    if fitness.shape != samples.shape[:-1]:
+        raise ValueError(
+            f"{name}: fitness must have shape {tuple(samples.shape[:-1])}, "
+            f"got {tuple(fitness.shape)}"
+        )
+    if torch.isnan(fitness).any():
+        raise ValueError(f"{name}: fitness contains NaN")
+    if not torch.isfinite(samples).all():
+        raise ValueError(f"{name}: samples must be finite")
+    size = state.window.shape[-1]
+    slots = torch.arange(size, device=c.device)
+    center, cov, window = c, state.cov, state.window.clone()
+    count = int(state.count)
+    diagonal, warmup = bool(state.diagonal), int(state.warmup)
+    eye = torch.eye(d, dtype=c.dtype, device=c.device)
+    tables: dict[int, Tensor] = {}
+    for j in range(samples.shape[-2]):
+        z, f = samples[..., j, :], fitness[..., j]
+        window[..., count % size] = f
+        count += 1
+        valid = slots < min(count, size)
+        if count < warmup:
+            continue
+        n = min(count, size)
+        if n not in tables:
+            tables[n] = _cumulative_table(n, window, state.top_fraction)
+        u = _tied_utility(f, window, valid, tables[n])  # (...)
+        a = (state.forget * u).unsqueeze(-1)
+        center = center + a * (z - center)
+        b = (state.cov_forget * u)[..., None, None]
+        v = z - center
+        outer = v.unsqueeze(-1) * v.unsqueeze(-2)
+        if diagonal:
+            outer = outer * eye
+        cov = (1 - b) * cov + (b * state.inflation) * outer
+    # Step-size floor: min_std, and never below what float precision can resolve (so a
+    # converged search keeps a representable, SPD covariance instead of underflowing).
+    info = torch.finfo(c.dtype)
+    floor = info.eps * center.pow(2).mean(-1).sqrt() + info.tiny**0.25
+    floor = torch.maximum(floor, state.min_std)
+    rms = torch.diagonal(cov, dim1=-2, dim2=-1).mean(-1).sqrt()
+    scale = (floor / rms.clamp(min=info.tiny)).clamp(min=1.0) ** 2
+    cov = cov * scale[..., None, None]
+    return state._replace(
+        center=center,
+        cov=cov,
+        window=window,
+        count=torch.tensor(count, dtype=torch.int64, device=c.device),
+    )
+
+
+def _make_generator(seed: int | None, device: torch.device) -> torch.Generator:
+    gen = torch.Generator(device=device)
+    if seed is None:
+        gen.seed()
+    else:
+        gen.manual_seed(int(seed))
+    return gen
+
+
+class FEM:
+    """Stateful FEM over the functional core, for training loops (higher fitness is better).
+
+    ``center`` (R, d) is R independent searches, (d,) one. The state is kept in float64
+    (samples come back in the center's dtype); the generator is part of ``state_dict`` so a
+    resumed run continues exactly.
+    """
+
+    def __init__(
+        self, center: Tensor, std: float | Tensor = 1.0, *, seed: int | None = None, **settings
+    ) -> None:
+        center = torch.as_tensor(center)
+        self.dtype = center.dtype if center.is_floating_point() else torch.get_default_dtype()
+        if center.ndim not in (1, 2):
+            raise ValueError(f"FEM: center must be (R, d) or (d,), got {tuple(center.shape)}")
+        self.unbatched = center.ndim == 1
+        c = center.to(torch.float64)
+        c = c.unsqueeze(0) if self.unbatched else c
+        if "cov" in settings:
+            self.state = fem_init(c, settings.pop("cov"), **settings)
+        else:
+            std = torch.as_tensor(std, dtype=torch.float64)
+            self.state = fem_init(c, std=std, **settings)
+        self.generator = _make_generator(seed, c.device)
+
+    @property
+    def center(self) -> Tensor:
+        c = self.state.center.to(self.dtype)
+        return c[0] if self.unbatched else c
+
+    def ask(self, popsize: int = 1) -> Tensor:
+        """Samples (R, P, d), or (P, d) for an unbatched center."""
+        s = fem_ask(self.state, popsize, self.generator).to(self.dtype)
+        return s[0] if self.unbatched else s
+
+    def tell(self, samples: Tensor, fitness: Tensor) -> None:
+        """Update with ``fitness`` (R, P) (or (P,)) of ``samples`` (R, P, d) (or (P, d))."""
+        samples, fitness = torch.as_tensor(samples), torch.as_tensor(fitness)
+        if self.unbatched:
+            if samples.ndim != 2 or fitness.ndim != 1:
+                raise ValueError(
+                    f"FEM.tell: expected samples (P, d) and fitness (P,), got "
+                    f"{tuple(samples.shape)} and {tuple(fitness.shape)}"
+                )
+            samples, fitness = samples.unsqueeze(0), fitness.unsqueeze(0)
+        self.state = fem_tell(self.state, samples, fitness)
+
+    def stats(self) -> dict[str, float]:
+        """Python floats for logging: step size (RMS std), covariance trace, axis ratio."""
+        cov = self.state.cov
+        var = torch.diagonal(cov, dim1=-2, dim2=-1)
+        step = var.mean(-1).sqrt()
+        eig = torch.linalg.eigvalsh(cov).clamp(min=1e-300)
+        return {
+            "step_size": float(step.mean()),
+            "step_size_min": float(step.min()),
+            "step_size_max": float(step.max()),
+            "cov_trace": float(var.sum(-1).mean()),
+            "axis_ratio": float((eig[..., -1] / eig[..., 0]).sqrt().mean()),
+            "center_norm": float(self.state.center.norm(dim=-1).mean()),
+            "evaluations": float(self.state.count),
+        }
+
+    def state_dict(self) -> dict:
+        out = {k: v.clone() for k, v in self.state._asdict().items()}
+        out["generator"] = self.generator.get_state()
+        out["unbatched"] = self.unbatched
+        return out
+
+    def load_state_dict(self, state_dict: dict) -> None:
+        missing = set(FEMState._fields) - set(state_dict)
+        if missing:
+            raise ValueError(f"FEM.load_state_dict: missing keys {sorted(missing)}")
+        self.state = FEMState(**{k: state_dict[k].clone() for k in FEMState._fields})
+        self.unbatched = bool(state_dict.get("unbatched", self.unbatched))
+        if "generator" in state_dict:
+            self.generator.set_state(state_dict["generator"])

@@ -1,0 +1,182 @@
+"""Stochastic hill climber (thesis Algorithm 1), batched over independent searches.
+
+Each round mutates the current solution with Gaussian noise (std 0.1, PyBrain's default)
+and keeps the challenger if it is at least as good; a worse challenger is accepted with the
+Metropolis probability exp(-|f_challenger - f_current| / temperature), and never at
+temperature 0 (pure hill climbing). The thesis prints the test as ``exp(|df / T|) < random``,
+which is the wrong way round (exp(|.|) >= 1 is never below a uniform draw); we implement the
+standard rule ``random < exp(-|df| / T)``.
+
+With ``popsize`` P > 1 the P challengers are evaluated in parallel and the best of them is
+the one compared with the current solution. The start point is not evaluated (its fitness
+is -inf unless given), so the first challenger always replaces it. Fitness is deterministic
+here: the current solution is not re-evaluated.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import torch
+from torch import Tensor
+
+from .fem import _make_generator
+
+__all__ = ["HCState", "hc_init", "hc_ask", "hc_tell", "HillClimber"]
+
+
+class HCState(NamedTuple):
+    """State of a batch of hill climbers; all fields are tensors."""
+
+    center: Tensor  # (..., d) current solution
+    fitness: Tensor  # (...) its fitness (-inf: not evaluated yet)
+    std: Tensor  # () mutation std
+    temperature: Tensor  # () Metropolis temperature (0: pure hill climbing)
+    count: Tensor  # () int64 evaluations told
+    accepted_worse: Tensor  # (...) int64 worse challengers accepted so far
+
+
+def hc_init(
+    center: Tensor, std: float = 0.1, *, temperature: float = 0.0, fitness: Tensor | None = None
+) -> HCState:
+    """Start hill climbers at ``center`` (..., d), optionally with its known ``fitness``."""
+    center = torch.as_tensor(center)
+    if not center.is_floating_point():
+        center = center.to(torch.get_default_dtype())
+    if center.ndim < 1 or center.shape[-1] < 1:
+        raise ValueError(f"hc_init: center must have shape (..., d), got {tuple(center.shape)}")
+    if not float(std) > 0:
+        raise ValueError(f"hc_init: std must be > 0, got {std}")
+    if not float(temperature) >= 0:
+        raise ValueError(f"hc_init: temperature must be >= 0, got {temperature}")
+    kw = dict(dtype=center.dtype, device=center.device)
+    batch = center.shape[:-1]
+    if fitness is None:
+        fit = torch.full(batch, float("-inf"), **kw)
+    else:
+        fit = torch.as_tensor(fitness, **kw).expand(batch).clone()
+        if torch.isnan(fit).any():
+            raise ValueError("hc_init: fitness contains NaN")
+    return HCState(
+        center=center.clone(),
+        fitness=fit,
+        std=torch.tensor(float(std), **kw),
+        temperature=torch.tensor(float(temperature), **kw),
+        count=torch.zeros((), dtype=torch.int64, device=center.device),
+        accepted_worse=torch.zeros(batch, dtype=torch.int64, device=center.device),
+    )
+
+
+def hc_ask(state: HCState, popsize: int = 1, generator: torch.Generator | None = None) -> Tensor:
+    """Challengers (..., P, d): the current solution plus N(0, std^2) noise."""
+    if int(popsize) < 1:
+        raise ValueError(f"hc_ask: popsize must be >= 1, got {popsize}")
+    c = state.center
+    shape = (*c.shape[:-1], int(popsize), c.shape[-1])
+    noise = torch.randn(shape, generator=generator, dtype=c.dtype, device=c.device)
+    return c.unsqueeze(-2) + state.std * noise
+
+
+def hc_tell(
+    state: HCState, samples: Tensor, fitness: Tensor, generator: torch.Generator | None = None
+) -> HCState:
+    """Compare the best of the told challengers with the current solution (Metropolis)."""
+    c = state.center
+    batch, d = c.shape[:-1], c.shape[-1]
+    samples = torch.as_tensor(samples, device=c.device).to(c.dtype)
+    fitness = torch.as_tensor(fitness, device=c.device).to(c.dtype)
+    if samples.ndim != c.ndim + 1 or samples.shape[:-2] != batch or samples.shape[-1] != d:
+        raise ValueError(
+            f"hc_tell: samples must have shape {(*batch, 'P', d)}, got {tuple(samples.shape)}"
+        )
+    if fitness.shape != samples.shape[:-1]:
+        raise ValueError(
+            f"hc_tell: fitness must have shape {tuple(samples.shape[:-1])}, "
+            f"got {tuple(fitness.shape)}"
+        )
+    if torch.isnan(fitness).any():
+        raise ValueError("hc_tell: fitness contains NaN")
+    best_f, idx = fitness.max(-1)
+    best_z = torch.gather(samples, -2, idx[..., None, None].expand(*batch, 1, d)).squeeze(-2)
+    better = best_f >= state.fitness
+    u = torch.rand(batch, generator=generator, dtype=c.dtype, device=c.device)
+    t = state.temperature
+    if float(t) > 0:
+        prob = torch.exp(-(state.fitness - best_f).abs() / t)
+        worse_ok = ~better & (u < prob)
+    else:
+        worse_ok = torch.zeros_like(better)
+    take = better | worse_ok
+    return state._replace(
+        center=torch.where(take.unsqueeze(-1), best_z, c),
+        fitness=torch.where(take, best_f, state.fitness),
+        count=state.count + fitness.shape[-1],
+        accepted_worse=state.accepted_worse + worse_ok.to(torch.int64),
+    )
+
+
+class HillClimber:
+    """Stateful hill climber with the same ask/tell/center/state_dict shape as ``FEM``."""
+
+    def __init__(
+        self,
+        center: Tensor,
+        std: float = 0.1,
+        *,
+        temperature: float = 0.0,
+        seed: int | None = None,
+    ) -> None:
+        center = torch.as_tensor(center)
+        self.dtype = center.dtype if center.is_floating_point() else torch.get_default_dtype()
+        if center.ndim not in (1, 2):
+            raise ValueError(
+                f"HillClimber: center must be (R, d) or (d,), got {tuple(center.shape)}"
+            )
+        self.unbatched = center.ndim == 1
+        c = center.to(torch.float64)
+        self.state = hc_init(c.unsqueeze(0) if self.unbatched else c, std, temperature=temperature)
+        self.generator = _make_generator(seed, c.device)
+
+    @property
+    def center(self) -> Tensor:
+        c = self.state.center.to(self.dtype)
+        return c[0] if self.unbatched else c
+
+    def ask(self, popsize: int = 1) -> Tensor:
+        s = hc_ask(self.state, popsize, self.generator).to(self.dtype)
+        return s[0] if self.unbatched else s
+
+    def tell(self, samples: Tensor, fitness: Tensor) -> None:
+        samples, fitness = torch.as_tensor(samples), torch.as_tensor(fitness)
+        if self.unbatched:
+            if samples.ndim != 2 or fitness.ndim != 1:
+                raise ValueError(
+                    f"HillClimber.tell: expected samples (P, d) and fitness (P,), got "
+                    f"{tuple(samples.shape)} and {tuple(fitness.shape)}"
+                )
+            samples, fitness = samples.unsqueeze(0), fitness.unsqueeze(0)
+        self.state = hc_tell(self.state, samples, fitness, self.generator)
+
+    def stats(self) -> dict[str, float]:
+        f = self.state.fitness
+        finite = f[torch.isfinite(f)]
+        return {
+            "fitness": float(finite.mean()) if finite.numel() else float("nan"),
+            "accepted_worse": float(self.state.accepted_worse.double().mean()),
+            "evaluations": float(self.state.count),
+        }
+
+    def state_dict(self) -> dict:
+        out = {k: v.clone() for k, v in self.state._asdict().items()}
+        out["generator"] = self.generator.get_state()
+        out["unbatched"] = self.unbatched
+        return out
+
+    def load_state_dict(self, state_dict: dict) -> None:
+        missing = set(HCState._fields) - set(state_dict)
+        if missing:
+            raise ValueError(f"HillClimber.load_state_dict: missing keys {sorted(missing)}")
+        self.state = HCState(**{k: state_dict[k].clone() for k in HCState._fields})
+        self.unbatched = bool(state_dict.get("unbatched", self.unbatched))
+        if "generator" in state_dict:
+            self.generator.set_state(state_dict["generator"])

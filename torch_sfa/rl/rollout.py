@@ -1,0 +1,87 @@
+"""Batched policy rollouts: R x P episodes at once, one per parameter vector."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import torch
+from torch import Tensor
+
+from .policy import LinearPolicy
+
+__all__ = ["RolloutResult", "rollout"]
+
+
+class RolloutResult(NamedTuple):
+    returns: Tensor  # (R, P) total reward of each episode (thesis eq. 2.5)
+    lengths: Tensor  # (R, P) int64 steps taken in each episode
+    steps: int  # env.step calls made (= max of lengths)
+
+
+def rollout(
+    env: Any,
+    features: Callable[[Tensor], Tensor] | None,
+    params: Tensor,
+    max_steps: int,
+    *,
+    policy: Callable[[Tensor, Tensor], Tensor] | None = None,
+    source: str = "frames",
+    seed: int | None = None,
+) -> RolloutResult:
+    """Run one episode per parameter vector of ``params`` (R, P, n) in ``env``.
+
+    ``env.num_envs`` must be R * P; the env is reset once (with ``seed``). Each step the
+    features module maps the flattened observations (N, D) (``source="frames"``) or
+    ``env.driving_force`` (N, F) (``source="driving_force"``) to (N, k) under no_grad;
+    ``features=None`` is the identity. ``policy`` defaults to ``LinearPolicy(k, bias)``
+    with bias inferred from n (k + 1 or k). Finished episodes are frozen with the
+    env's ``active`` mask; reward counts only while active; stops when all are done or
+    after ``max_steps``.
+    """
+    if params.ndim != 3:
+        raise ValueError(f"rollout: params must have shape (R, P, n), got {tuple(params.shape)}")
+    R, P, n = params.shape
+    N = R * P
+    if getattr(env, "num_envs", None) != N:
+        raise ValueError(
+            f"rollout: env.num_envs must equal R * P = {R} * {P} = {N}, "
+            f"got {getattr(env, 'num_envs', None)}"
+        )
+    if source not in ("frames", "driving_force"):
+        raise ValueError(f"rollout: source must be 'frames' or 'driving_force', got {source!r}")
+    if isinstance(max_steps, bool) or int(max_steps) < 1:
+        raise ValueError(f"rollout: max_steps must be >= 1, got {max_steps}")
+    feat = features if features is not None else (lambda x: x)
+    device = getattr(env, "device", params.device)
+    with torch.no_grad():
+        obs, _ = env.reset(seed=seed)
+        active = torch.ones(N, dtype=torch.bool, device=device)
+        returns = torch.zeros(N, dtype=torch.float64, device=device)
+        lengths = torch.zeros(N, dtype=torch.int64, device=device)
+        theta = params.to(device)
+        steps = 0
+        for _ in range(int(max_steps)):
+            x = obs.reshape(N, -1) if source == "frames" else env.driving_force
+            f = feat(x)
+            if f.ndim != 2 or f.shape[0] != N:
+                raise ValueError(
+                    f"rollout: features must map ({N}, D) to ({N}, k), got {tuple(f.shape)}"
+                )
+            if policy is None:
+                k = f.shape[1]
+                if n not in (k, k + 1):
+                    raise ValueError(
+                        f"rollout: params have n = {n} but a linear policy on {k} features "
+                        f"needs {k + 1} (with bias) or {k}"
+                    )
+                policy = LinearPolicy(k, bias=n == k + 1)
+            action = policy(theta, f.reshape(R, P, -1)).reshape(N)
+            obs, reward, terminated, truncated, _ = env.step(action, active=active)
+            returns += torch.where(active, reward.to(returns.dtype), 0.0)
+            lengths += active
+            active = active & ~(terminated | truncated)
+            steps += 1
+            if not bool(active.any()):
+                break
+    return RolloutResult(returns.reshape(R, P), lengths.reshape(R, P), steps)
