@@ -1,1 +1,37 @@
 """torch_sfa: Slow Feature Analysis as fit/forward PyTorch modules."""
+
+from .analysis import best_correlations, correlation, slowness
+from .fitting import fit
+from .layers import (
+    PCA,
+    SFA,
+    FastICA,
+    FitLayer,
+    Noise,
+    NotFittedError,
+    PolynomialExpansion,
+    QuadraticExpansion,
+    TimeFrames,
+    Whitening,
+)
+from .stacks import pca_ica_stack, pca_stack, sfa_stack
+
+__all__ = [
+    "SFA",
+    "PolynomialExpansion",
+    "QuadraticExpansion",
+    "Noise",
+    "Whitening",
+    "PCA",
+    "FastICA",
+    "TimeFrames",
+    "FitLayer",
+    "NotFittedError",
+    "fit",
+    "slowness",
+    "correlation",
+    "best_correlations",
+    "sfa_stack",
+    "pca_stack",
+    "pca_ica_stack",
+]

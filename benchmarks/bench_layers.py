@@ -1,0 +1,173 @@
+"""Fit time of the thesis SFA stack vs. this machine's roofline, and forward throughput.
+
+    python benchmarks/bench_layers.py [--device cpu|cuda] [--frames 20000] [--size 50]
+
+The data is a Gaussian blob doing a random walk on a size x size image (float32,
+rendered in torch, in chunks). The roofline is the unavoidable work of the stack's first
+SFA layer measured in the same process: the two covariance products X^T X and dX^T dX
+over all chunks (in the SFA's matmul dtype) plus its two eigh calls.
+
+OMP_WAIT_POLICY defaults to PASSIVE here: on a shared 2-core machine spinning OpenMP
+threads make LAPACK's eigh up to 10x slower and the timings meaningless.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import statistics
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before torch starts OpenMP
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
+
+import torch  # noqa: E402
+
+from torch_sfa import SFA, fit, sfa_stack  # noqa: E402
+
+
+def blob_frames(frames: int, size: int, *, seed: int, device: torch.device) -> torch.Tensor:
+    """(frames, size*size) float32 frames of a blob whose centre does a reflected random walk."""
+    g = torch.Generator().manual_seed(seed)
+    steps = torch.randn(frames, 2, generator=g, dtype=torch.float64) * (size / 50)
+    pos = (steps.cumsum(0) + size / 2) % (2 * size)
+    pos = torch.where(pos > size, 2 * size - pos, pos).to(device=device, dtype=torch.float32)
+    grid = torch.arange(size, device=device, dtype=torch.float32) + 0.5
+    sigma = max(size / 12, 0.8)
+    gx = torch.exp(-((grid - pos[:, :1]) ** 2) / (2 * sigma**2))
+    gy = torch.exp(-((grid - pos[:, 1:]) ** 2) / (2 * sigma**2))
+    img = gy[:, :, None] * gx[:, None, :]
+    img = torch.where(img < 1e-3, torch.zeros_like(img), img)  # exactly constant border
+    return img.reshape(frames, size * size)
+
+
+def sync(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+def stack(seed: int, matmul_dtype: torch.dtype) -> torch.nn.Sequential:
+    model = sfa_stack(seed=seed)
+    for m in model:
+        if isinstance(m, SFA):
+            m.matmul_dtype = matmul_dtype
+    return model
+
+
+def roofline(chunks: list[torch.Tensor], dtype: torch.dtype, rank: int) -> float:
+    """Seconds for the first layer's two products per chunk and its two eigh calls."""
+    device = chunks[0].device
+    d = chunks[0].shape[1]
+    shift = chunks[0].double().mean(0).to(dtype)
+    acc = torch.zeros(d, d, dtype=torch.float64, device=device)
+    sync(device)
+    t0 = time.perf_counter()
+    for c in chunks:
+        x = c.to(dtype) - shift
+        dx = x[1:] - x[:-1]
+        acc += x.T @ x
+        acc += dx.T @ dx
+    sync(device)
+    t_mm = time.perf_counter() - t0
+    a = acc / acc.diagonal().mean() + torch.eye(d, dtype=torch.float64, device=device)
+    b = a[:rank, :rank].clone()
+    sync(device)
+    t0 = time.perf_counter()
+    torch.linalg.eigh(a)
+    torch.linalg.eigh(b)
+    sync(device)
+    return t_mm + time.perf_counter() - t0
+
+
+def forward_throughput(device: torch.device, reps: int) -> float:
+    """Median frames/s of a 4096 x 100 batch through a stack fitted on 10x10 frames."""
+    data = blob_frames(5000, 10, seed=1, device=device)
+    model = fit(sfa_stack(seed=0).to(device), data)
+    batch = blob_frames(4096, 10, seed=2, device=device)
+    times = []
+    with torch.inference_mode():
+        for _ in range(3):
+            model(batch)
+        for _ in range(reps):
+            sync(device)
+            t0 = time.perf_counter()
+            model(batch)
+            sync(device)
+            times.append(time.perf_counter() - t0)
+    return batch.shape[0] / statistics.median(times)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    p.add_argument("--frames", type=int, default=20000)
+    p.add_argument("--size", type=int, default=50)
+    p.add_argument("--chunk", type=int, default=2000)
+    p.add_argument("--matmul-dtype", default="float64", choices=["float64", "float32"])
+    p.add_argument("--reps", type=int, default=20)
+    p.add_argument("--stream", action="store_true", help="also time fitting from a stream")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    args = p.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    device = torch.device(args.device)
+    mm_dtype = getattr(torch, args.matmul_dtype)
+
+    frames = blob_frames(args.frames, args.size, seed=0, device=device)
+    chunks = list(frames.split(args.chunk))
+    d = frames.shape[1]
+    load = Path("/proc/loadavg").read_text().split()[0] if Path("/proc/loadavg").exists() else "?"
+    print(
+        f"load={load} OMP_WAIT_POLICY={os.environ['OMP_WAIT_POLICY']} device={device} "
+        f"threads={torch.get_num_threads()} frames={args.frames} "
+        f"features={d} chunk={args.chunk} matmul_dtype={args.matmul_dtype}"
+    )
+    if device.type == "cuda":
+        torch.cuda.reset_peak_memory_stats(device)
+
+    rss_data = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    model = stack(0, mm_dtype).to(device)
+    rank = d  # Noise fills constant pixels; the fitted rank is printed below
+    t_roof_before = roofline(chunks, mm_dtype, rank)
+    sync(device)
+    t0 = time.perf_counter()
+    fit(model, chunks)
+    sync(device)
+    t_fit = time.perf_counter() - t0
+    rank = d - int(model[1].rank_deficit)
+    t_roof = 0.5 * (t_roof_before + roofline(chunks, mm_dtype, rank))  # before/after: load drifts
+    print(f"fit seconds:       {t_fit:.2f}")
+    print(
+        f"roofline seconds:  {t_roof:.2f}  (mean of a run before and after the fit; layer 1: "
+        f"2 products x {len(chunks)} chunks + eigh {d} + eigh {rank})"
+    )
+    print(f"fit / roofline:    {t_fit / t_roof:.2f}  (target <= 1.5)")
+    if args.stream:
+        model = stack(0, mm_dtype).to(device)
+        t0 = time.perf_counter()
+        fit(model, lambda: iter(chunks))
+        sync(device)
+        print(f"fit seconds (stream, prefix re-run per layer): {time.perf_counter() - t0:.2f}")
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(
+        f"peak memory:       {rss:.0f} MiB RSS (after making the data: {rss_data:.0f} MiB; "
+        f"data: {frames.numel() * 4 / 2**20:.0f} MiB)"
+    )
+    if device.type == "cuda":
+        print(f"peak CUDA memory:  {torch.cuda.max_memory_allocated(device) / 2**20:.0f} MiB")
+    threads = torch.get_num_threads()
+    for n in sorted({1, threads}) if device.type == "cpu" else [threads]:
+        torch.set_num_threads(n)
+        fps = forward_throughput(device, args.reps)
+        print(
+            f"forward frames/s:  {fps:,.0f}  (threads={n}; 4096 x 100 batch, median of "
+            f"{args.reps}; target >= 300,000)"
+        )
+    torch.set_num_threads(threads)
+
+
+if __name__ == "__main__":
+    main()

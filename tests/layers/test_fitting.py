@@ -1,0 +1,92 @@
+"""torch_sfa.fit: layer by layer, streaming, episode starts, stacks."""
+
+import torch
+from torch import nn
+
+from torch_sfa import SFA, Noise, QuadraticExpansion, fit, sfa_stack
+
+from .conftest import random_walk
+
+
+def _stack():
+    return nn.Sequential(SFA(4), QuadraticExpansion(), SFA(3))
+
+
+def test_layer_by_layer_equals_manual():
+    x = random_walk(500, 6, seed=0, batch=2)
+    model = fit(_stack(), x)
+    assert not model.training
+    first = SFA(4).fit(x)
+    second = SFA(3).fit(QuadraticExpansion()(first(x)))
+    torch.testing.assert_close(model(x), second(QuadraticExpansion()(first(x))))
+
+
+def test_stream_equals_in_memory_and_reruns_prefix():
+    x = random_walk(600, 5, seed=1)
+    starts = torch.zeros(600, dtype=torch.bool)
+    starts[[150, 420]] = True
+    calls = []
+
+    def stream():
+        calls.append(1)
+        return ((x[a : a + 200], starts[a : a + 200]) for a in range(0, 600, 200))
+
+    streamed = fit(_stack(), stream)
+    memory = fit(_stack(), [x[:200], x[200:400], x[400:]], episode_starts=list(starts.split(200)))
+    assert len(calls) == 2  # once per fittable layer
+    torch.testing.assert_close(streamed(x), memory(x))
+
+
+def test_noise_acts_while_fitting_only():
+    x = torch.cat([random_walk(400, 3, seed=2), torch.zeros(400, 2, dtype=torch.float64)], -1)
+    model = fit(nn.Sequential(Noise(0.1, seed=0), SFA(5)), x)
+    assert int(model[1].rank_deficit) == 0  # noise filled the constant columns
+    assert not model[0].training
+    torch.testing.assert_close(model(x), model(x))
+
+
+def test_nested_sequential_and_single_layer():
+    x = random_walk(300, 4, seed=3)
+    nested = fit(nn.Sequential(nn.Sequential(SFA(3)), nn.Identity(), SFA(2)), x)
+    assert nested[2].in_features == 3
+    single = fit(SFA(2), x)
+    assert isinstance(single, SFA) and single.is_fitted
+
+
+def test_sfa_stack_structure_and_fit():
+    stack = sfa_stack(layers=3, out_features=8, seed=0)
+    kinds = [type(m).__name__ for m in stack]
+    assert kinds == ["Noise", "SFA", "Noise", "PolynomialExpansion", "SFA"] + [
+        "Noise",
+        "PolynomialExpansion",
+        "SFA",
+    ]
+    x = torch.rand(2, 400, 25)
+    fit(stack, x)
+    y = stack(x)
+    assert y.shape == (2, 400, 8) and y.dtype == torch.float32
+    deltas = stack[-1].delta
+    assert bool((deltas[1:] >= deltas[:-1]).all())
+
+
+def test_in_memory_fit_leaves_user_chunks_alone_and_streams_timeframes():
+    from torch_sfa import TimeFrames
+
+    x = random_walk(400, 3, seed=4)
+    chunks = [x[:200], x[200:]]
+    fit(nn.Sequential(Noise(0.1, seed=0), SFA(2)), chunks)
+    assert chunks[0] is not None and chunks[0].data_ptr() == x.data_ptr()
+    starts = torch.zeros(400, dtype=torch.bool)
+    starts[150] = True
+
+    def stream():
+        return iter([(x[:200], starts[:200]), (x[200:], starts[200:])])
+
+    model = nn.Sequential(TimeFrames(2), SFA(4), QuadraticExpansion(), SFA(2))
+    streamed = fit(model, stream)
+    memory = fit(
+        nn.Sequential(TimeFrames(2), SFA(4), QuadraticExpansion(), SFA(2)),
+        [x[:200], x[200:]],
+        episode_starts=[starts[:200], starts[200:]],
+    )
+    torch.testing.assert_close(streamed(x), memory(x))

@@ -1,0 +1,83 @@
+"""fit(module, data): layer-by-layer fitting of an nn.Sequential, like an MDP Flow."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+
+from .layers.base import Chunk, iter_chunks
+
+
+def _is_fittable(m: nn.Module) -> bool:
+    return callable(getattr(m, "partial_fit", None)) and callable(getattr(m, "finalize", None))
+
+
+def _flatten(module: nn.Module) -> list[nn.Module]:
+    if isinstance(module, nn.Sequential):
+        return [leaf for child in module for leaf in _flatten(child)]
+    return [module]
+
+
+def _apply(m: nn.Module, x: Tensor, starts: Tensor | None) -> Chunk:
+    """Run one layer on a chunk and carry the episode starts onto its time axis."""
+    y = m(x)
+    if starts is None:
+        return y, None
+    if hasattr(m, "transform_starts"):
+        return y, m.transform_starts(starts)
+    if y.shape[:-1] != starts.shape:
+        raise ValueError(
+            f"fit: {type(m).__name__} changed the time axis from {tuple(starts.shape)} to "
+            f"{tuple(y.shape[:-1])} but has no transform_starts() for the episode starts"
+        )
+    return y, starts
+
+
+def fit(module: nn.Module, data: Any, *, episode_starts: Any = None) -> nn.Module:
+    """Fit `module` (an nn.Sequential, possibly nested, or a single layer) layer by layer.
+
+    Layer i is fitted on the output of layers < i in training mode (so Noise acts);
+    layers without `partial_fit`/`finalize` pass data through. `data` is a tensor
+    (B, T, D) or (T, D), a list of chunks, or a callable returning a fresh iterable of
+    chunks; a chunk is a tensor or a (tensor, episode_starts) pair. In-memory data is
+    propagated once (each chunk is replaced by the current layer's output); a stream is
+    re-run through the fitted prefix for every fittable layer, so memory stays one chunk
+    plus statistics. Runs under no_grad; returns the module in eval mode.
+    """
+    layers = _flatten(module)
+    fittable = [i for i, m in enumerate(layers) if _is_fittable(m)]
+    module.train()
+    with torch.no_grad():
+        if callable(data) and not isinstance(data, (Tensor, list, tuple)):
+            if episode_starts is not None:
+                raise ValueError(
+                    "fit: with a stream factory, episode_starts must travel with the chunks "
+                    "as (tensor, starts) tuples"
+                )
+            _fit_stream(layers, fittable, data)
+        else:
+            _fit_in_memory(layers, fittable, list(iter_chunks("fit", data, episode_starts)))
+    return module.eval()
+
+
+def _fit_in_memory(layers: list[nn.Module], fittable: list[int], chunks: list[Chunk]) -> None:
+    last = fittable[-1] if fittable else -1
+    for i, m in enumerate(layers[: last + 1]):
+        if i in fittable:
+            m.fit(chunks)
+        if i < last:
+            for j, (x, s) in enumerate(chunks):
+                chunks[j] = _apply(m, x, s)  # drop our reference to the input chunk
+
+
+def _fit_stream(layers: list[nn.Module], fittable: list[int], factory: Any) -> None:
+    for i in fittable:
+        m = layers[i]
+        m.reset()
+        for x, s in iter_chunks("fit", factory):
+            for prev in layers[:i]:
+                x, s = _apply(prev, x, s)
+            m.partial_fit(x, s)
+        m.finalize()

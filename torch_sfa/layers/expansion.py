@@ -1,0 +1,100 @@
+"""Polynomial expansion: all monomials of degree 1..d (no constant), vectorized."""
+
+from __future__ import annotations
+
+from math import comb
+
+import torch
+from torch import Tensor, nn
+
+from .base import SUPPORTED_DTYPES
+
+
+def monomial_indices(n: int, k: int, device: torch.device | None = None) -> Tensor:
+    """(C(n+k-1, k), k) variable indices of the degree-k monomials, i1 <= ... <= ik, in
+    lexicographic order (itertools.combinations_with_replacement order)."""
+    idx = torch.arange(n, device=device)[:, None]
+    for _ in range(k - 1):
+        last = idx[:, -1]
+        counts = n - last
+        rows = idx.repeat_interleave(counts, 0)
+        starts = torch.cumsum(counts, 0) - counts
+        offset = torch.arange(rows.shape[0], device=device) - starts.repeat_interleave(counts)
+        idx = torch.cat([rows, (last.repeat_interleave(counts) + offset)[:, None]], 1)
+    return idx
+
+
+class PolynomialExpansion(nn.Module):
+    """All monomials of degree 1..``degree`` of the input features, no constant term.
+
+    Order (sklearn's PolynomialFeatures without its leading 1): the n linear terms, then
+    for each degree k = 2..d the products x[i1]*...*x[ik] with i1 <= ... <= ik in
+    lexicographic order (degree 2: x0x0, x0x1, ..., x0x(n-1), x1x1, ...), as listed by
+    `monomial_indices`. Output width C(n+d, d) - 1.
+
+    Forward works feature-major: in that order the degree-k monomials starting with x_i
+    are x_i times a contiguous suffix of the degree-(k-1) rows, so each degree takes n
+    broadcast products of whole row blocks (no per-monomial work and no gather; ~2.5x
+    faster than gathering with index tensors). The result is a transposed
+    (non-contiguous) view, which the next SFA consumes without a copy.
+    """
+
+    def __init__(self, degree: int = 2) -> None:
+        super().__init__()
+        if degree < 1:
+            raise ValueError(f"PolynomialExpansion: degree must be >= 1, got {degree}")
+        self.degree = degree
+
+    def output_size(self, n: int) -> int:
+        """Number of output features for n inputs: C(n+d, d) - 1."""
+        return comb(n + self.degree, self.degree) - 1
+
+    def forward(self, x: Tensor) -> Tensor:
+        name = type(self).__name__
+        if not isinstance(x, Tensor) or x.dtype not in SUPPORTED_DTYPES:
+            raise TypeError(
+                f"{name}: expects a float32/float64 tensor, got {type(x)} {getattr(x, 'dtype', '')}"
+            )
+        if x.ndim < 1 or x.shape[-1] == 0:
+            raise ValueError(f"{name}: expects (..., D) input with D >= 1, got {tuple(x.shape)}")
+        if self.degree == 1:
+            return x
+        n, lead = x.shape[-1], x.shape[:-1]
+        xt = x.reshape(-1, n).T.contiguous()  # (n, N): rows are features
+        width = self.output_size(n)
+        grad = torch.is_grad_enabled() and x.requires_grad
+        out = None if grad else torch.empty(width, xt.shape[1], dtype=x.dtype, device=x.device)
+        blocks, prev, off = [xt], xt, n
+        if out is not None:
+            out[:n] = xt
+        for k in range(2, self.degree + 1):
+            m_prev = prev.shape[0]
+            parts = []
+            for i in range(n):
+                # degree-(k-1) monomials whose first index is >= i: the last C(n-i+k-2, k-1)
+                suffix = prev[m_prev - comb(n - i + k - 2, k - 1) :]
+                if out is None:
+                    parts.append(xt[i] * suffix)
+                else:
+                    dst = out[off : off + suffix.shape[0]]
+                    torch.mul(xt[i], suffix, out=dst)
+                    parts.append(dst)
+                    off += suffix.shape[0]
+            m = sum(p.shape[0] for p in parts)
+            prev = torch.cat(parts, 0) if out is None else out[off - m : off]
+            blocks.append(prev)
+        result = torch.cat(blocks, 0) if out is None else out
+        return result.T.reshape(*lead, width)
+
+    def extra_repr(self) -> str:
+        return f"degree={self.degree}"
+
+
+class QuadraticExpansion(PolynomialExpansion):
+    """PolynomialExpansion(degree=2): linear terms, then x_i*x_j for i <= j."""
+
+    def __init__(self) -> None:
+        super().__init__(degree=2)
+
+    def extra_repr(self) -> str:
+        return ""

@@ -1,0 +1,126 @@
+"""FastICA (Hyvarinen 1999): symmetric fixed-point iteration on whitened input."""
+
+from __future__ import annotations
+
+import warnings
+
+import torch
+from torch import Tensor
+
+from .base import FitLayer, Moments, fix_signs, project, whitener
+
+_FUNS = {"logcosh": "tanh", "tanh": "tanh", "pow3": "pow3", "cube": "pow3"}
+
+
+class FastICA(FitLayer):
+    """Independent components by symmetric FastICA with a tanh ('logcosh') or pow3 ('cube')
+    contrast; the PCA+ICA baseline of the thesis.
+
+    FastICA needs several passes over its data, so `partial_fit` keeps the chunks (place
+    it after a PCA/Whitening reduction); `finalize` whitens them (ddof=0) to
+    ``out_features`` dims and iterates from a random orthogonal start drawn with ``seed``
+    until ``max |1 - |diag(W_new W^T)|| < tol`` or ``max_iter``; it warns if it did not
+    converge (``converged`` / ``n_iter`` tell). Outputs have unit variance; sign: each
+    column's largest-magnitude projection coefficient is positive.
+    """
+
+    _fitted = ("mean", "projection")
+
+    def __init__(
+        self,
+        out_features: int | None = None,
+        *,
+        fun: str = "logcosh",
+        max_iter: int = 200,
+        tol: float = 1e-4,
+        seed: int | None = 0,
+        rank_tol: float = 1e-10,
+    ) -> None:
+        super().__init__()
+        if fun not in _FUNS:
+            raise ValueError(f"FastICA: fun must be one of {sorted(_FUNS)}, got {fun!r}")
+        if out_features is not None and out_features < 1:
+            raise ValueError(f"FastICA: out_features must be >= 1 or None, got {out_features}")
+        self.out_features = out_features
+        self.fun = fun
+        self.max_iter = max_iter
+        self.tol = tol
+        self.seed = seed
+        self.rank_tol = rank_tol
+        self.register_buffer("n_iter", torch.zeros((), dtype=torch.long))
+        self.register_buffer("converged", torch.zeros((), dtype=torch.bool))
+
+    def _accumulate(self, x: Tensor, starts: Tensor | None) -> None:
+        x2 = x.reshape(-1, x.shape[-1])
+        mom = self._stats.setdefault("moments", Moments())
+        mom.add(mom.shifted(x2))
+        self._stats.setdefault("chunks", []).append(x2.to(torch.float64))
+
+    def _solve(self) -> None:
+        name = type(self).__name__
+        mean, cov = self._stats["moments"].mean_cov()
+        vecs, vals, _ = whitener(cov, self.rank_tol, name)
+        k = self.out_features or vals.numel()
+        if k > vals.numel():
+            raise ValueError(
+                f"{name}: out_features={k} exceeds the usable rank {vals.numel()} of the input; "
+                "add torch_sfa.Noise first or ask for fewer components"
+            )
+        white = vecs[:, :k] * vals[:k].rsqrt()
+        z = torch.cat(self._stats["chunks"]).sub_(mean) @ white
+        w, n_iter, converged = _symmetric_fastica(
+            z, _FUNS[self.fun], self.max_iter, self.tol, self.seed
+        )
+        if not converged:
+            warnings.warn(
+                f"{name}: did not converge in {self.max_iter} iterations (tol={self.tol}); "
+                "raise max_iter or tol",
+                RuntimeWarning,
+                stacklevel=4,
+            )
+        self.mean = mean
+        self.projection = fix_signs(white @ w.T)
+        self.n_iter = torch.tensor(n_iter, device=mean.device)
+        self.converged = torch.tensor(converged, device=mean.device)
+
+    def forward(self, x: Tensor) -> Tensor:
+        x = self._check_forward(x)
+        return project(x, self.mean, self.projection)
+
+    def extra_repr(self) -> str:
+        return f"out_features={self.out_features}, fun={self.fun!r}, {super().extra_repr()}"
+
+
+def _sym_decorrelate(w: Tensor) -> Tensor:
+    """W <- (W W^T)^(-1/2) W."""
+    vals, vecs = torch.linalg.eigh(w @ w.T)
+    return (vecs * vals.clamp_min(1e-300).rsqrt()) @ vecs.T @ w
+
+
+def _symmetric_fastica(
+    z: Tensor, fun: str, max_iter: int, tol: float, seed: int | None
+) -> tuple[Tensor, int, bool]:
+    """Fixed point W <- E[g(Wz) z^T] - diag(E[g'(Wz)]) W, then symmetric decorrelation."""
+    k = z.shape[1]
+    gen = torch.Generator(device="cpu")
+    if seed is None:
+        gen.seed()
+    else:
+        gen.manual_seed(seed)
+    w = torch.randn(k, k, generator=gen, dtype=torch.float64).to(z.device)
+    w = _sym_decorrelate(w)
+    n = z.shape[0]
+    for it in range(1, max_iter + 1):
+        u = z @ w.T
+        if fun == "tanh":
+            g = torch.tanh(u)
+            gp = (1 - g * g).mean(0)
+        else:
+            g = u * u * u
+            gp = 3 * (u * u).mean(0)
+        w_new = _sym_decorrelate(g.T @ z / n - gp[:, None] * w)
+        lim = ((w_new * w).sum(1).abs() - 1).abs().max()
+        w = w_new
+        if lim < tol:
+            return w, it, True
+    return w, max_iter, False

@@ -1,0 +1,120 @@
+"""Linear Slow Feature Analysis (Wiskott & Sejnowski 2002) as a fit/forward layer."""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from .base import FitLayer, Moments, fix_signs, project, whitener
+
+#: time steps are processed in blocks of about this many elements (float64 copies)
+_BLOCK_ELEMENTS = 1 << 23
+
+
+class SFA(FitLayer):
+    """Linear SFA: the projections of the input that vary slowest in time.
+
+    Fitting accumulates, in float64 on the data's device, the count, sum and scatter of
+    the samples (shifted by the first chunk's mean) and the second moment of the forward
+    differences ``x[t] - x[t-1]``. A difference never crosses a chunk, a sequence (leading
+    dims of a (B, T, D) chunk) or an episode start (``episode_starts[..., t]`` True drops
+    ``x[t] - x[t-1]``).
+
+    The solve whitens the covariance (ddof=0, i.e. the temporal average <.> of the
+    thesis), dropping directions with eigenvalue <= ``rank_tol`` * largest (constant
+    pixels give exact zeros; the count is ``rank_deficit``), then takes the eigenvectors
+    of the whitened difference covariance, ascending. On the fitting data the outputs
+    have zero mean, unit variance (ddof=0) and are decorrelated; ``delta[j]`` is the mean
+    squared forward difference of output j, ascending (slowest first).
+
+    Sign convention: in each column of ``projection`` the coefficient of largest
+    magnitude is positive (deterministic and independent of chunking and data order).
+
+    Buffers: ``mean`` (D,), ``projection`` (D, K), ``delta`` (K,), ``rank_deficit`` ().
+    Forward is ``(x - mean) @ projection`` in the input's dtype, over any leading dims.
+    """
+
+    _fitted = ("mean", "projection", "delta")
+    _min_time = 2
+
+    def __init__(
+        self,
+        out_features: int | None = None,
+        *,
+        rank_tol: float = 1e-10,
+        matmul_dtype: torch.dtype = torch.float64,
+    ) -> None:
+        super().__init__()
+        if out_features is not None and out_features < 1:
+            raise ValueError(f"SFA: out_features must be >= 1 or None, got {out_features}")
+        self.out_features = out_features
+        self.rank_tol = rank_tol
+        self.matmul_dtype = matmul_dtype
+        self.register_buffer("rank_deficit", torch.zeros((), dtype=torch.long))
+
+    def _accumulate(self, x: Tensor, starts: Tensor | None) -> None:
+        st = self._stats
+        if "moments" not in st:
+            st["moments"] = Moments(self.matmul_dtype)
+            st["nd"] = 0
+            st["dscatter"] = torch.zeros(
+                x.shape[-1], x.shape[-1], dtype=torch.float64, device=x.device
+            )
+        n, t, d = x.shape
+        if st["moments"].shift is None:
+            st["moments"].set_shift(x.reshape(n * t, d))
+        step = max(2, _BLOCK_ELEMENTS // max(1, n * d))  # bound the float64 copies
+        for a in range(0, t, step):
+            a0 = max(a - 1, 0)  # one step of overlap for the difference at a
+            b = min(a + step, t)
+            self._accumulate_block(
+                x[:, a0:b], None if starts is None else starts[:, a0:b], skip_first=a0 < a
+            )
+
+    def _accumulate_block(self, x: Tensor, starts: Tensor | None, skip_first: bool) -> None:
+        st = self._stats
+        mom: Moments = st["moments"]
+        n, t, d = x.shape
+        xs = mom.shifted(x.reshape(n * t, d)).view(n, t, d)
+        mom.add((xs[:, 1:] if skip_first else xs).reshape(-1, d))
+        if t < 2:
+            return
+        dx = xs[:, 1:] - xs[:, :-1]
+        if starts is not None and bool(starts[:, 1:].any()):
+            dx = dx[~starts[:, 1:]]
+        else:
+            dx = dx.reshape(-1, d)
+        st["nd"] += dx.shape[0]
+        st["dscatter"] += (dx.T @ dx).to(torch.float64)
+
+    def _solve(self) -> None:
+        st = self._stats
+        name = type(self).__name__
+        if st["nd"] == 0:
+            raise ValueError(
+                f"{name}: no time differences to fit: every step is an episode start "
+                "or a sequence boundary"
+            )
+        mean, cov = st["moments"].mean_cov()
+        vecs, vals, deficit = whitener(cov, self.rank_tol, name)
+        white = vecs * vals.rsqrt()
+        k = self.out_features or vals.numel()
+        if k > vals.numel():
+            raise ValueError(
+                f"{name}: out_features={k} exceeds the usable rank {vals.numel()} of the input "
+                f"({deficit} of {cov.shape[0]} directions are (near) constant); add "
+                "torch_sfa.Noise before SFA or ask for fewer features"
+            )
+        dcov = white.T @ (st["dscatter"] / st["nd"]) @ white
+        dvals, dvecs = torch.linalg.eigh((dcov + dcov.T) * 0.5)
+        self.mean = mean
+        self.projection = fix_signs(white @ dvecs[:, :k])
+        self.delta = dvals[:k].clamp_min(0)
+        self.rank_deficit = torch.tensor(deficit, device=mean.device)
+
+    def forward(self, x: Tensor) -> Tensor:
+        x = self._check_forward(x)
+        return project(x, self.mean, self.projection)
+
+    def extra_repr(self) -> str:
+        return f"out_features={self.out_features}, {super().extra_repr()}"

@@ -1,0 +1,85 @@
+"""Whitening (PCA sphering) and PCA projection: the thesis' PCA baseline (section 4.4)."""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from .base import FitLayer, Moments, fix_signs, project, whitener
+
+
+class _CovarianceLayer(FitLayer):
+    """Shared fitting of the mean and covariance (ddof=0, float64, shifted)."""
+
+    _fitted = ("mean", "projection", "explained_variance")
+
+    def __init__(
+        self,
+        out_features: int | None = None,
+        *,
+        rank_tol: float = 1e-10,
+        matmul_dtype: torch.dtype = torch.float64,
+    ) -> None:
+        super().__init__()
+        if out_features is not None and out_features < 1:
+            raise ValueError(
+                f"{type(self).__name__}: out_features must be >= 1 or None, got {out_features}"
+            )
+        self.out_features = out_features
+        self.rank_tol = rank_tol
+        self.matmul_dtype = matmul_dtype
+        self.register_buffer("rank_deficit", torch.zeros((), dtype=torch.long))
+
+    def _accumulate(self, x: Tensor, starts: Tensor | None) -> None:
+        mom = self._stats.setdefault("moments", Moments(self.matmul_dtype))
+        x2 = x.reshape(-1, x.shape[-1])
+        mom.add(mom.shifted(x2))
+
+    def _solve(self) -> None:
+        name = type(self).__name__
+        mean, cov = self._stats["moments"].mean_cov()
+        vecs, vals, deficit = whitener(cov, self.rank_tol, name)
+        k = self.out_features or vals.numel()
+        if k > vals.numel():
+            raise ValueError(
+                f"{name}: out_features={k} exceeds the usable rank {vals.numel()} of the input "
+                f"({deficit} of {cov.shape[0]} directions are (near) constant); add "
+                "torch_sfa.Noise first or ask for fewer features"
+            )
+        self.mean = mean
+        self.explained_variance = vals[:k]
+        self.projection = self._projection(fix_signs(vecs[:, :k]), vals[:k])
+        self.rank_deficit = torch.tensor(deficit, device=mean.device)
+
+    def _projection(self, vecs: Tensor, vals: Tensor) -> Tensor:
+        raise NotImplementedError
+
+    def forward(self, x: Tensor) -> Tensor:
+        x = self._check_forward(x)
+        return project(x, self.mean, self.projection)
+
+    def extra_repr(self) -> str:
+        return f"out_features={self.out_features}, {super().extra_repr()}"
+
+
+class Whitening(_CovarianceLayer):
+    """PCA sphering: outputs are the leading principal components scaled to unit variance.
+
+    Components are ordered by decreasing variance (``explained_variance``); directions
+    with eigenvalue <= ``rank_tol`` * largest are dropped. Sign: each column's
+    largest-magnitude eigenvector coefficient is positive.
+    """
+
+    def _projection(self, vecs: Tensor, vals: Tensor) -> Tensor:
+        return vecs * vals.rsqrt()
+
+
+class PCA(_CovarianceLayer):
+    """Projection on the leading principal components, variance kept (not scaled).
+
+    ``explained_variance`` (K,) is descending; ``projection`` has orthonormal columns,
+    each with its largest-magnitude coefficient positive.
+    """
+
+    def _projection(self, vecs: Tensor, vals: Tensor) -> Tensor:
+        return vecs
