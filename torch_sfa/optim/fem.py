@@ -40,6 +40,7 @@ from typing import NamedTuple
 import torch
 from torch import Tensor
 
+from .base import SearchOptimizer
 from .shaping import _check_top_fraction, _cumulative_table, _tied_utility
 
 __all__ = ["FEMState", "fem_init", "fem_ask", "fem_tell", "DEFAULTS", "PYBRAIN"]
@@ -248,16 +249,7 @@ def fem_tell(state: FEMState, samples: Tensor, fitness: Tensor) -> FEMState:
     )
 
 
-def _make_generator(seed: int | None, device: torch.device) -> torch.Generator:
-    gen = torch.Generator(device=device)
-    if seed is None:
-        gen.seed()
-    else:
-        gen.manual_seed(int(seed))
-    return gen
-
-
-class FEM:
+class FEM(SearchOptimizer):
     """Stateful FEM over the functional core, for training loops (higher fitness is better).
 
     ``center`` (R, d) is R independent searches, (d,) one. The state is kept in float64
@@ -265,44 +257,23 @@ class FEM:
     resumed run continues exactly.
     """
 
+    state_type = FEMState
+
     def __init__(
         self, center: Tensor, std: float | Tensor = 1.0, *, seed: int | None = None, **settings
     ) -> None:
-        center = torch.as_tensor(center)
-        self.dtype = center.dtype if center.is_floating_point() else torch.get_default_dtype()
-        if center.ndim not in (1, 2):
-            raise ValueError(f"FEM: center must be (R, d) or (d,), got {tuple(center.shape)}")
-        self.unbatched = center.ndim == 1
-        c = center.to(torch.float64)
-        c = c.unsqueeze(0) if self.unbatched else c
-        if "cov" in settings:
-            self.state = fem_init(c, settings.pop("cov"), **settings)
-        else:
-            std = torch.as_tensor(std, dtype=torch.float64)
-            self.state = fem_init(c, std=std, **settings)
-        self.generator = _make_generator(seed, c.device)
+        def init(c: Tensor) -> FEMState:
+            if "cov" in settings:
+                return fem_init(c, settings.pop("cov"), **settings)
+            return fem_init(c, std=torch.as_tensor(std, dtype=torch.float64), **settings)
 
-    @property
-    def center(self) -> Tensor:
-        c = self.state.center.to(self.dtype)
-        return c[0] if self.unbatched else c
+        super().__init__(center, seed, init)
 
-    def ask(self, popsize: int = 1) -> Tensor:
-        """Samples (R, P, d), or (P, d) for an unbatched center."""
-        s = fem_ask(self.state, popsize, self.generator).to(self.dtype)
-        return s[0] if self.unbatched else s
+    def _ask(self, popsize: int) -> Tensor:
+        return fem_ask(self.state, popsize, self.generator)
 
-    def tell(self, samples: Tensor, fitness: Tensor) -> None:
-        """Update with ``fitness`` (R, P) (or (P,)) of ``samples`` (R, P, d) (or (P, d))."""
-        samples, fitness = torch.as_tensor(samples), torch.as_tensor(fitness)
-        if self.unbatched:
-            if samples.ndim != 2 or fitness.ndim != 1:
-                raise ValueError(
-                    f"FEM.tell: expected samples (P, d) and fitness (P,), got "
-                    f"{tuple(samples.shape)} and {tuple(fitness.shape)}"
-                )
-            samples, fitness = samples.unsqueeze(0), fitness.unsqueeze(0)
-        self.state = fem_tell(self.state, samples, fitness)
+    def _tell(self, samples: Tensor, fitness: Tensor) -> FEMState:
+        return fem_tell(self.state, samples, fitness)
 
     def stats(self) -> dict[str, float]:
         """Python floats for logging: step size (RMS std), covariance trace, axis ratio."""
@@ -319,18 +290,3 @@ class FEM:
             "center_norm": float(self.state.center.norm(dim=-1).mean()),
             "evaluations": float(self.state.count),
         }
-
-    def state_dict(self) -> dict:
-        out = {k: v.clone() for k, v in self.state._asdict().items()}
-        out["generator"] = self.generator.get_state()
-        out["unbatched"] = self.unbatched
-        return out
-
-    def load_state_dict(self, state_dict: dict) -> None:
-        missing = set(FEMState._fields) - set(state_dict)
-        if missing:
-            raise ValueError(f"FEM.load_state_dict: missing keys {sorted(missing)}")
-        self.state = FEMState(**{k: state_dict[k].clone() for k in FEMState._fields})
-        self.unbatched = bool(state_dict.get("unbatched", self.unbatched))
-        if "generator" in state_dict:
-            self.generator.set_state(state_dict["generator"])

@@ -20,7 +20,7 @@ from typing import NamedTuple
 import torch
 from torch import Tensor
 
-from .fem import _make_generator
+from .base import SearchOptimizer
 
 __all__ = ["HCState", "hc_init", "hc_ask", "hc_tell", "HillClimber"]
 
@@ -115,8 +115,10 @@ def hc_tell(
     )
 
 
-class HillClimber:
+class HillClimber(SearchOptimizer):
     """Stateful hill climber with the same ask/tell/center/state_dict shape as ``FEM``."""
+
+    state_type = HCState
 
     def __init__(
         self,
@@ -126,36 +128,13 @@ class HillClimber:
         temperature: float = 0.0,
         seed: int | None = None,
     ) -> None:
-        center = torch.as_tensor(center)
-        self.dtype = center.dtype if center.is_floating_point() else torch.get_default_dtype()
-        if center.ndim not in (1, 2):
-            raise ValueError(
-                f"HillClimber: center must be (R, d) or (d,), got {tuple(center.shape)}"
-            )
-        self.unbatched = center.ndim == 1
-        c = center.to(torch.float64)
-        self.state = hc_init(c.unsqueeze(0) if self.unbatched else c, std, temperature=temperature)
-        self.generator = _make_generator(seed, c.device)
+        super().__init__(center, seed, lambda c: hc_init(c, std, temperature=temperature))
 
-    @property
-    def center(self) -> Tensor:
-        c = self.state.center.to(self.dtype)
-        return c[0] if self.unbatched else c
+    def _ask(self, popsize: int) -> Tensor:
+        return hc_ask(self.state, popsize, self.generator)
 
-    def ask(self, popsize: int = 1) -> Tensor:
-        s = hc_ask(self.state, popsize, self.generator).to(self.dtype)
-        return s[0] if self.unbatched else s
-
-    def tell(self, samples: Tensor, fitness: Tensor) -> None:
-        samples, fitness = torch.as_tensor(samples), torch.as_tensor(fitness)
-        if self.unbatched:
-            if samples.ndim != 2 or fitness.ndim != 1:
-                raise ValueError(
-                    f"HillClimber.tell: expected samples (P, d) and fitness (P,), got "
-                    f"{tuple(samples.shape)} and {tuple(fitness.shape)}"
-                )
-            samples, fitness = samples.unsqueeze(0), fitness.unsqueeze(0)
-        self.state = hc_tell(self.state, samples, fitness, self.generator)
+    def _tell(self, samples: Tensor, fitness: Tensor) -> HCState:
+        return hc_tell(self.state, samples, fitness, self.generator)
 
     def stats(self) -> dict[str, float]:
         f = self.state.fitness
@@ -165,18 +144,3 @@ class HillClimber:
             "accepted_worse": float(self.state.accepted_worse.double().mean()),
             "evaluations": float(self.state.count),
         }
-
-    def state_dict(self) -> dict:
-        out = {k: v.clone() for k, v in self.state._asdict().items()}
-        out["generator"] = self.generator.get_state()
-        out["unbatched"] = self.unbatched
-        return out
-
-    def load_state_dict(self, state_dict: dict) -> None:
-        missing = set(HCState._fields) - set(state_dict)
-        if missing:
-            raise ValueError(f"HillClimber.load_state_dict: missing keys {sorted(missing)}")
-        self.state = HCState(**{k: state_dict[k].clone() for k in HCState._fields})
-        self.unbatched = bool(state_dict.get("unbatched", self.unbatched))
-        if "generator" in state_dict:
-            self.generator.set_state(state_dict["generator"])
