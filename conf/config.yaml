@@ -1,0 +1,62 @@
+# The learning system of the thesis (section 3.2, figure 3.1): SFA phase, analysis, RL phase.
+# `python train.py task=pong` runs it with the defaults below; every key can be overridden on
+# the command line (`rl.runs=20`), and `-m` sweeps comma-separated values.
+defaults:
+  - task: pong
+  - features: sfa
+  - optimizer: fem
+  - _self_
+  # Presets and sweeps come last so they can override everything above.
+  - experiment: null
+  - sweep: null
+
+seed: 0              # seeds data collection, noise layers, environments and the optimizer
+device: auto         # auto (CUDA when present) | cpu | cuda | cuda:N
+resume: false        # false | true (latest matching checkpoint under paths.outputs) | path
+threads: auto        # torch CPU threads: auto = cores / parallel jobs (joblib launcher), or an int
+step_threads: 1      # at most this many while stepping environments (collection, RL rollouts):
+                     # their tensors are small and extra threads cost more than they give
+                     # (1.8 vs 50 ms per RL step on a busy 2-core CPU); null = `threads`
+
+# SFA phase: random-walk frames from a batch of environments.
+collect:
+  frames: 20000      # total frames over all environments (each env runs frames / envs steps)
+  envs: 10           # independent sequences; time derivatives never cross them
+
+# Correlation analysis: fresh random-walk data, the same size as the training data by default.
+analysis:
+  frames: ${collect.frames}
+
+# RL phase: rl.runs independent searches, rl.episodes episodes each.  One generation is one
+# batched rollout of rl.runs x rl.popsize environments (each environment plays one episode).
+rl:
+  runs: 10
+  episodes: 500
+  popsize: 10              # episodes per search per generation; rl.episodes must be a multiple
+  bias: true               # LinearPolicy bias term
+  max_steps: null          # rollout step cap; null = the task's max_steps
+  checkpoint_every: 5      # generations between checkpoints (also written at the end / on Ctrl-C)
+  stop_after_episodes: null  # simulate an interruption: checkpoint and stop after this many
+
+logging:
+  frames: 16               # environment frames written to TensorBoard as images
+  progress: true           # tqdm progress bars on the terminal
+  figures: true            # PNG figures (needs matplotlib)
+
+paths:
+  outputs: outputs         # root of every run and sweep directory (relative to the launch dir)
+  output_dir: null         # null = Hydra's runtime output dir (set only when calling run() directly)
+
+hydra:
+  run:
+    dir: ${paths.outputs}/runs/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: ${paths.outputs}/multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}_${hydra.job.override_dirname}
+  job:
+    config:
+      override_dirname:
+        kv_sep: "="
+        item_sep: ","
+        exclude_keys: [resume, device, threads, paths.outputs, paths.output_dir,
+                       rl.stop_after_episodes, logging.progress, logging.figures, sweep, experiment]

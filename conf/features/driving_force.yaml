@@ -1,0 +1,9 @@
+# The bare driving force (the true game state) as features: no fitted stack, only
+# standardization fitted on the collected data (its components have very different scales).
+name: driving_force
+source: driving_force
+k: all
+select: first
+standardize: true
+rl_noise_std: 0.0
+stack: null

@@ -1,0 +1,10 @@
+# One-player Pong (thesis section 3.4.2).  Every key except `name` goes to torch_sfa.envs.Pong;
+# null means the environment's default.
+name: pong
+image_size: 10       # pixels per side: 5, 10, 20 or 50 in the thesis
+paddle_speed: 15.0   # percent of the height per step: 15 = Pong_easy, 5 = Pong_hard
+ball_speed: null
+paddle_length: null
+ball_radius: null
+max_steps: null      # step limit per episode (an episode also ends on a miss or 10 bounces)
+time_frame: false    # true: each observation also holds the previous frame (figures 4.5-4.7)

@@ -1,0 +1,144 @@
+"""Every config group option composes and validates; wrong values fail naming the key."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+import torch
+from hydra.errors import HydraException, MissingConfigException
+from omegaconf import OmegaConf
+
+from torch_sfa.config_checks import ConfigError, validate
+
+from .conftest import CONF, compose_cfg, tiny_cfg
+
+GROUPS = ("task", "features", "optimizer", "experiment", "sweep")
+
+
+def options(group: str) -> list[str]:
+    return sorted(p.stem for p in (CONF / group).glob("*.yaml"))
+
+
+def test_groups_have_the_documented_options():
+    assert options("task") == ["cartpole", "pong"]
+    assert set(options("features")) >= {
+        "sfa",
+        "pca",
+        "pca_ica",
+        "driving_force",
+        "driving_force_noise",
+        "sfa_driving_force",
+        "raw",
+    }
+    assert set(options("optimizer")) == {"fem", "hill_climber"}
+    assert {"thesis", "smoke"} <= set(options("experiment"))
+    assert "pong_grid" in options("sweep")
+
+
+@pytest.mark.parametrize(
+    "group,option", [(g, o) for g in GROUPS for o in options(g)], ids=lambda v: str(v)
+)
+def test_every_option_composes_and_validates(group, option):
+    cfg = compose_cfg([f"{group}={option}"])
+    OmegaConf.resolve(cfg)
+    if group in ("task", "features"):
+        assert cfg[group].name == option
+    validate(cfg)
+    if group == "sweep":
+        hydra = compose_cfg([f"{group}={option}"], hydra=True).hydra
+        assert str(hydra.mode) == "RunMode.MULTIRUN"
+        assert hydra.sweeper.params
+
+
+def test_user_keys_exist():
+    cfg = compose_cfg()
+    for key in (
+        "task.image_size",
+        "task.paddle_speed",
+        "features.k",
+        "collect.frames",
+        "collect.envs",
+        "rl.runs",
+        "rl.episodes",
+        "seed",
+        "device",
+        "resume",
+    ):
+        assert OmegaConf.select(cfg, key, default="MISSING") != "MISSING", key
+    cart = compose_cfg(["task=cartpole"])
+    assert cart.task.width and cart.task.height
+    assert cfg.device == "auto" and cfg.resume is False and cfg.features.k == 8
+
+
+def test_thesis_preset_and_pong_grid():
+    cfg = compose_cfg(["experiment=thesis"])
+    assert (cfg.rl.runs, cfg.rl.episodes) == (100, 5000)
+    grid = compose_cfg(["sweep=pong_grid"], hydra=True).hydra.sweeper.params
+    assert grid["task.image_size"] == "5,10,20,50" and grid["task.paddle_speed"] == "5,15"
+
+
+def test_output_dirs_are_under_outputs():
+    hydra = compose_cfg(hydra=True).hydra
+    assert OmegaConf.to_container(hydra.run)["dir"].startswith("${paths.outputs}/runs/")
+    assert OmegaConf.to_container(hydra.sweep)["dir"].startswith("${paths.outputs}/multirun/")
+    assert compose_cfg().paths.outputs == "outputs"
+
+
+@pytest.mark.parametrize(
+    "override,key",
+    [
+        ("task.image_size=0", "task.image_size"),
+        ("task.paddle_speed=-1", "task.paddle_speed"),
+        ("features.k=64", "features.k"),
+        ("features.k=many", "features.k"),
+        ("collect.frames=3", "collect.frames"),
+        ("rl.runs=0", "rl.runs"),
+        ("rl.episodes=7", "rl.episodes"),
+        ("device=tpu", "device"),
+        ("features.stack._target_=nowhere.stack", "features.stack._target_"),
+        ("optimizer._target_=torch_sfa.optim.Nope", "optimizer._target_"),
+    ],
+)
+def test_wrong_value_names_the_key(override, key):
+    cfg = compose_cfg(["experiment=smoke", override])
+    with pytest.raises(ConfigError) as err:
+        validate(cfg)
+    assert str(err.value).startswith(key + "="), str(err.value)
+
+
+def test_cartpole_size_checked():
+    with pytest.raises(ConfigError, match=r"^task\.width="):
+        validate(compose_cfg(["task=cartpole", "task.width=0"]))
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="CUDA is present here")
+def test_cuda_without_cuda_fails_naming_device():
+    with pytest.raises(ConfigError, match=r"^device='cuda'.*no CUDA"):
+        validate(compose_cfg(["device=cuda"]))
+
+
+def test_unknown_features_name_is_a_clear_hydra_error():
+    with pytest.raises((MissingConfigException, HydraException)) as err:
+        compose_cfg(["features=nope"])
+    msg = str(err.value)
+    assert "features/nope" in msg and "sfa" in msg  # names the group and lists the options
+
+
+@pytest.mark.parametrize(
+    "extra,key",
+    [
+        (["features=driving_force", "features.k=6"], "features.k"),
+        (["features=raw", "features.k=26"], "features.k"),
+        (["task.image_size=0"], "task.image_size"),
+    ],
+)
+def test_run_fails_before_any_work(tmp_path, extra, key):
+    from torch_sfa.experiment import run
+
+    t0 = time.perf_counter()
+    with pytest.raises(ConfigError) as err:
+        run(tiny_cfg(tmp_path / "job", *extra))
+    assert str(err.value).startswith(key + "="), str(err.value)
+    assert time.perf_counter() - t0 < 5
+    assert not (tmp_path / "job" / "checkpoint.pt").exists()

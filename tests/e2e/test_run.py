@@ -1,0 +1,163 @@
+"""Tiny in-process runs: the outputs, the TensorBoard tags, and resume after a stop."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+import torch
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+from torch_sfa.experiment import run
+
+#: Metrics that must agree between an interrupted-and-resumed run and an uninterrupted one.
+SAME = (
+    "final_reward",
+    "last10_reward",
+    "best_reward",
+    "best_episode_reward",
+    "correlation",
+    "eta_features",
+    "eta_driving_force",
+    "k",
+    "selected_features",
+    "episodes",
+    "env_steps",
+)
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory):
+    """One tiny run shared by the output tests (figures on: they are part of the outputs)."""
+    from .conftest import tiny_cfg
+
+    out = tmp_path_factory.mktemp("run") / "job"
+    metrics = run(tiny_cfg(out, "logging.figures=true"))
+    return out, metrics
+
+
+def test_outputs_exist(finished):
+    out, metrics = finished
+    for name in ("metrics.json", "checkpoint.pt", "reward_curve.png", "eta.png"):
+        assert (out / name).is_file(), name
+    assert list(out.glob("events.out.tfevents.*"))
+    saved = json.loads((out / "metrics.json").read_text())
+    for key in (
+        "final_reward",
+        "last10_reward",
+        "best_reward",
+        "correlation",
+        "eta_features",
+        "eta_driving_force",
+        "fit_seconds",
+        "rl_seconds",
+        "env_steps_per_s",
+    ):
+        assert key in saved, key
+    assert saved["final_reward"] == pytest.approx(metrics["final_reward"])
+    assert set(saved["correlation"]) == {"ball_x", "ball_y", "dir_x", "dir_y", "paddle_y"}
+    for c in saved["correlation"].values():
+        assert isinstance(c["feature"], int) and -1 <= c["corr"] <= 1
+    assert saved["episodes"] == 6 and saved["runs"] == 2
+    assert all(math.isfinite(e) for e in saved["eta_features"])
+
+
+def test_checkpoint_contents(finished):
+    out, _ = finished
+    ckpt = torch.load(out / "checkpoint.pt", weights_only=False)
+    assert ckpt["config"]["task"]["image_size"] == 5
+    assert ckpt["pipeline"]["stack"] and ckpt["pipeline"]["index"].numel() == 8
+    assert ckpt["rl"]["generation"] == 2 and "optimizer" in ckpt["rl"]
+    assert len(ckpt["rl"]["history"]["returns"]) == 2 and "torch" in ckpt["rng"]
+
+
+def test_tensorboard_tags(finished):
+    out, _ = finished
+    acc = EventAccumulator(str(out), size_guidance={"tensors": 0, "scalars": 0, "images": 0})
+    acc.Reload()
+    tags = acc.Tags()
+    for tag in (
+        "charts/episode_reward",
+        "charts/episode_reward_min",
+        "charts/episode_reward_max",
+        "charts/env_steps_per_s",
+        "fem/step_size",
+        "fem/cov_trace",
+        "sfa/eta",
+    ):
+        assert tag in tags["scalars"], tag
+    assert [e.step for e in acc.Scalars("charts/episode_reward")] == [1, 2, 3, 4, 5, 6]
+    assert len(acc.Scalars("sfa/eta")) == 16  # one per output feature
+    assert {"env/frames", "sfa/slowness_heatmap"} <= set(tags["images"])
+    assert {"config/text_summary", "correlation/text_summary"} <= set(tags["tensors"])
+    assert "hparams" in acc.PluginTagToContent("hparams") or any(
+        "hparams" in t for t in acc.PluginTagToContent("hparams")
+    )
+
+
+def _stop_and_resume(tiny, **resume_from):
+    """Run 12 episodes in one go, and stopped after 6 then resumed; return both metrics."""
+    base = ("rl.episodes=12",)
+    full = run(tiny(*base, name="full"))
+    stopped = run(tiny(*base, "rl.stop_after_episodes=6", name="part"))
+    assert stopped["interrupted"] and stopped["episodes_done"] == 6
+    return full, stopped
+
+
+def test_resume_gives_the_uninterrupted_result(tiny, tmp_path, monkeypatch):
+    full, _ = _stop_and_resume(tiny)
+    assert not (tmp_path / "part" / "metrics.json").exists()
+
+    import torch_sfa.experiment.runner as runner
+
+    def no_refit(*args, **kwargs):
+        raise AssertionError("a resumed run must reload the pipeline, not refit it")
+
+    monkeypatch.setattr(runner, "sfa_phase", no_refit)
+    resumed = run(tiny("rl.episodes=12", "resume=true", name="part"))
+    for key in SAME:
+        assert resumed[key] == full[key], key
+    ckpt = torch.load(tmp_path / "part" / "checkpoint.pt", weights_only=False)
+    assert ckpt["rl"]["generation"] == 4
+
+
+def test_resume_finds_the_checkpoint_of_a_matching_run(tiny, tmp_path, monkeypatch):
+    full, _ = _stop_and_resume(tiny)
+    # A new job dir (as a fresh Hydra run would get) finds the stopped run by its config.
+    resumed = run(tiny("rl.episodes=12", "resume=true", name="again"))
+    for key in SAME:
+        assert resumed[key] == full[key], key
+    # An explicit path works too; a different config is refused, naming the key.
+    other = run(tiny("rl.episodes=12", f"resume={tmp_path / 'part'}", name="explicit"))
+    assert other["final_reward"] == full["final_reward"]
+    from torch_sfa.config_checks import ConfigError
+
+    with pytest.raises(ConfigError, match="collect.frames"):
+        run(tiny("rl.episodes=12", "collect.frames=800", f"resume={tmp_path / 'part'}"))
+
+
+def test_driving_force_features_are_standardized(tiny):
+    metrics = run(tiny("features=driving_force_noise"))
+    assert metrics["k"] == 5 and metrics["num_features"] == 5
+    assert all(abs(c["corr"]) > 0.99 for c in metrics["correlation"].values())
+
+
+def test_ctrl_c_checkpoints_and_resume_matches(tiny, monkeypatch):
+    from torch_sfa.experiment.rl_phase import RlPhase
+
+    full = run(tiny("rl.episodes=9", name="full"))
+    real_step = RlPhase.step
+
+    def interrupted(self):
+        if self.history.generation == 2:
+            raise KeyboardInterrupt
+        return real_step(self)
+
+    monkeypatch.setattr(RlPhase, "step", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        run(tiny("rl.episodes=9", "rl.checkpoint_every=100", name="part"))
+    monkeypatch.setattr(RlPhase, "step", real_step)
+    resumed = run(tiny("rl.episodes=9", "resume=true", name="part"))
+    for key in SAME:
+        assert resumed[key] == full[key], key

@@ -1,0 +1,70 @@
+"""metrics.json and the terminal summary of a finished run."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+from torch_sfa.experiment.rl_phase import RlHistory
+
+
+def summarize(
+    history: RlHistory, analysis: Mapping[str, Any], fit_seconds: float
+) -> dict[str, Any]:
+    """The run's metrics.
+
+    - ``final_reward``: mean over runs of the last episode's reward.
+    - ``last10_reward``: mean over runs and the last 10% of the episodes (at least one).
+    - ``best_reward``: the best point of the mean-over-runs reward curve;
+      ``best_episode_reward``: the best single episode of any run.
+    - ``correlation``: per driving-force component, the output feature with the largest |r|
+      on fresh random-walk data and its signed Pearson r.
+    - ``eta_features`` (every output feature, in output order), ``eta_driving_force``,
+      ``eta_input_min`` (slowest non-constant input), ``k`` and the ``selected`` indices.
+    - ``env_steps_per_s``: RL environment steps over the seconds spent in rollouts.
+    """
+    r = history.episode_returns()
+    episodes = r.shape[1]
+    tail = max(1, math.ceil(episodes / 10))
+    curve = r.mean(0)
+    steps, roll = sum(history.steps), sum(history.rollout_seconds)
+    return {
+        "final_reward": float(r[:, -1].mean()),
+        "last10_reward": float(r[:, -tail:].mean()),
+        "best_reward": float(curve.max()),
+        "best_episode_reward": float(r.max()),
+        "correlation": {k: dict(v) for k, v in analysis["correlation"].items()},
+        "eta_features": [float(e) for e in analysis["eta_features"].tolist()],
+        "eta_driving_force": dict(analysis["eta_driving_force"]),
+        "eta_input_min": float(analysis["eta_input_min"]),
+        "k": int(analysis["k"]),
+        "selected_features": list(analysis["selected"]),
+        "num_features": int(analysis["num_features"]),
+        "runs": int(r.shape[0]),
+        "episodes": int(episodes),
+        "env_steps": int(steps),
+        "fit_seconds": float(fit_seconds),
+        "rl_seconds": float(history.seconds),
+        "env_steps_per_s": float(steps / roll) if roll > 0 else 0.0,
+    }
+
+
+def summary_text(metrics: Mapping[str, Any], title: str, output_dir: str) -> str:
+    corr = ", ".join(
+        f"{name}: #{c['feature']} r={c['corr']:+.2f}" for name, c in metrics["correlation"].items()
+    )
+    return "\n".join(
+        [
+            f"== {title}: {metrics['runs']} runs x {metrics['episodes']} episodes ==",
+            f"reward: final {metrics['final_reward']:.3f} | last 10% "
+            f"{metrics['last10_reward']:.3f} | best mean {metrics['best_reward']:.3f}",
+            f"features: k={metrics['k']} of {metrics['num_features']} "
+            f"(slowest input eta {metrics['eta_input_min']:.2f}); "
+            f"selected {metrics['selected_features']}",
+            f"correlation: {corr}",
+            f"time: fit {metrics['fit_seconds']:.1f} s, RL {metrics['rl_seconds']:.1f} s, "
+            f"{metrics['env_steps_per_s']:,.0f} env steps/s",
+            f"outputs: {output_dir}",
+        ]
+    )

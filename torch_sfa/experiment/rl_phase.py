@@ -1,0 +1,203 @@
+"""The RL phase: rl.runs independent policy searches on the policy features.
+
+Each generation is one batched rollout of ``rl.runs x rl.popsize`` environments: the
+optimizer asks ``popsize`` parameter vectors per search, every environment plays one
+episode with the LinearPolicy of its vector, and the episode returns are told back.  A
+generation's environment seed and feature noise are derived from ``seed`` and the generation
+number, so a run continued from a checkpoint draws exactly what an uninterrupted one draws.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import torch
+from omegaconf import DictConfig
+from torch import Tensor
+from tqdm.auto import tqdm
+
+from torch_sfa.pipeline import (
+    PolicyFeatures,
+    derive_seed,
+    make_env,
+    make_optimizer,
+    step_threads,
+)
+
+
+@dataclass
+class RlHistory:
+    """Everything the RL phase has done so far; saved in the checkpoint."""
+
+    generation: int = 0
+    returns: list[Tensor] = field(default_factory=list)  # per generation: (R, P) float
+    stats: list[dict[str, float]] = field(default_factory=list)  # optimizer.stats() per gen
+    steps: list[int] = field(default_factory=list)  # env steps per generation
+    rollout_seconds: list[float] = field(default_factory=list)
+    seconds: float = 0.0  # wall time of the RL phase, over all sessions
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "generation": self.generation,
+            "returns": [r.cpu() for r in self.returns],
+            "stats": list(self.stats),
+            "steps": list(self.steps),
+            "rollout_seconds": list(self.rollout_seconds),
+            "seconds": self.seconds,
+        }
+
+    @classmethod
+    def from_state_dict(cls, d: dict[str, Any]) -> RlHistory:
+        return cls(
+            generation=int(d["generation"]),
+            returns=list(d["returns"]),
+            stats=list(d["stats"]),
+            steps=list(d["steps"]),
+            rollout_seconds=list(d["rollout_seconds"]),
+            seconds=float(d["seconds"]),
+        )
+
+    def episode_returns(self) -> Tensor:
+        """(R, episodes done) returns, episode order within a generation kept."""
+        if not self.returns:
+            return torch.zeros(0, 0)
+        return torch.cat([r.float() for r in self.returns], dim=1)
+
+
+def _stats(optimizer: Any) -> dict[str, float]:
+    stats = getattr(optimizer, "stats", None)
+    if stats is None:
+        return {}
+    out = {}
+    for k, v in stats().items():
+        try:
+            out[k] = float(v)
+        except (TypeError, ValueError):
+            continue
+    return out
+
+
+class RlPhase:
+    """The policy searches, their environments and their history.
+
+    ``on_generation(history, returns)`` runs after each generation (logging); ``save()``
+    returns the checkpoint payload of the RL part.
+    """
+
+    def __init__(self, cfg: DictConfig, features: PolicyFeatures, device: torch.device) -> None:
+        from torch_sfa.rl import LinearPolicy
+
+        self.cfg = cfg
+        self.features = features.eval()
+        self.device = device
+        self.runs, self.popsize = int(cfg.rl.runs), int(cfg.rl.popsize)
+        self.generations = int(cfg.rl.episodes) // self.popsize
+        self.policy = LinearPolicy(features.out_features, bias=bool(cfg.rl.bias))
+        center = torch.zeros(self.runs, self.policy.num_params, device=device)
+        self.optimizer = make_optimizer(cfg.optimizer, center, seed=derive_seed(cfg.seed, "opt"))
+        self.env = make_env(
+            cfg.task, self.runs * self.popsize, device, derive_seed(cfg.seed, "rl-env")
+        )
+        self.max_steps = int(cfg.rl.max_steps or cfg.task.get("max_steps") or self._env_steps())
+        self.history = RlHistory()
+
+    def _env_steps(self) -> int:
+        params = getattr(self.env, "params", None)
+        return int(getattr(params, "max_steps", 1000))
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Continue from a checkpoint loaded on the CPU: tensors move to the run's device,
+        except generator states (which torch wants as CPU byte tensors)."""
+        opt = {
+            k: v.to(self.device) if isinstance(v, Tensor) and "generator" not in k else v
+            for k, v in state["optimizer"].items()
+        }
+        self.optimizer.load_state_dict(opt)
+        self.history = RlHistory.from_state_dict(state["history"])
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "generation": self.history.generation,
+            "optimizer": self.optimizer.state_dict(),
+            "history": self.history.state_dict(),
+        }
+
+    def step(self) -> Tensor:
+        """Play one generation; return its returns (R, P)."""
+        from torch_sfa.rl import rollout
+
+        g = self.history.generation
+        if self.features.noise_std > 0:
+            gen = torch.Generator(device=self.device)
+            gen.manual_seed(derive_seed(self.cfg.seed, "rl-noise", g))
+            self.features.generator = gen
+        samples = self.optimizer.ask(popsize=self.popsize)
+        t0 = time.perf_counter()
+        with torch.no_grad():
+            result = rollout(
+                self.env,
+                self.features,
+                samples,
+                self.max_steps,
+                policy=self.policy,
+                source=self.cfg.features.source,
+                seed=derive_seed(self.cfg.seed, "rollout", g),
+            )
+        seconds = time.perf_counter() - t0
+        returns = result.returns.detach().to(samples.dtype)
+        self.optimizer.tell(samples, returns)
+        h = self.history
+        h.returns.append(returns.cpu())
+        h.stats.append(_stats(self.optimizer))
+        h.steps.append(int(result.lengths.sum()))  # env steps inside episodes
+        h.rollout_seconds.append(seconds)
+        h.generation = g + 1
+        return returns
+
+    def run(
+        self,
+        on_generation: Callable[[RlHistory, Tensor], None],
+        save: Callable[[], None],
+        stop_after_episodes: int | None = None,
+    ) -> bool:
+        """Play the remaining generations; return False when stopped early (checkpointed).
+
+        A KeyboardInterrupt also writes a checkpoint (of the last finished generation)
+        before it propagates, so Ctrl-C or a preemption signal loses at most a generation.
+        """
+        cfg = self.cfg
+        h = self.history
+        bar = tqdm(
+            total=self.generations * self.popsize,
+            initial=h.generation * self.popsize,
+            desc="rl",
+            unit="episode",
+            disable=not cfg.logging.progress,
+        )
+        every = int(cfg.rl.checkpoint_every)
+        try:
+            while h.generation < self.generations:
+                t0 = time.perf_counter()
+                with step_threads(cfg, self.device):
+                    returns = self.step()
+                h.seconds += time.perf_counter() - t0
+                on_generation(h, returns)
+                bar.update(self.popsize)
+                recent = h.episode_returns()[:, -max(1, self.popsize) :]
+                bar.set_postfix(reward=f"{float(recent.mean()):.2f}")
+                done = h.generation * self.popsize
+                if stop_after_episodes is not None and done >= stop_after_episodes:
+                    if h.generation < self.generations:
+                        save()
+                        return False
+                if h.generation % every == 0 or h.generation == self.generations:
+                    save()
+        except KeyboardInterrupt:
+            save()
+            raise
+        finally:
+            bar.close()
+        return True
