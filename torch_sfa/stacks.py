@@ -22,7 +22,8 @@ def sfa_stack(
 ) -> nn.Sequential:
     """Noise -> SFA(out) -> [Noise -> PolynomialExpansion(degree) -> SFA(out)] x (layers-1).
 
-    With a seed, the i-th Noise layer uses seed + i (reproducible fits).
+    With a seed, the i-th Noise layer uses seed + i (reproducible fits). Every SFA gives at
+    most ``out_features`` (``clip=True``): fewer where its input has lower rank (5x5 images).
     """
     if layers < 1:
         raise ValueError(f"sfa_stack: layers must be >= 1, got {layers}")
@@ -30,15 +31,15 @@ def sfa_stack(
     def noise(i: int) -> Noise:
         return Noise(noise_std, relative=relative_noise, seed=None if seed is None else seed + i)
 
-    mods: list[nn.Module] = [noise(0), SFA(out_features)]
+    mods: list[nn.Module] = [noise(0), SFA(out_features, clip=True)]
     for i in range(1, layers):
-        mods += [noise(i), PolynomialExpansion(degree), SFA(out_features)]
+        mods += [noise(i), PolynomialExpansion(degree), SFA(out_features, clip=True)]
     return nn.Sequential(*mods)
 
 
 def pca_stack(out_features: int = 32) -> nn.Sequential:
-    """PCA baseline: projection on the leading principal components."""
-    return nn.Sequential(PCA(out_features))
+    """PCA baseline: projection on the (at most out_features) leading principal components."""
+    return nn.Sequential(PCA(out_features, clip=True))
 
 
 def pca_ica_stack(
@@ -51,6 +52,6 @@ def pca_ica_stack(
 ) -> nn.Sequential:
     """PCA+ICA baseline: PCA reduction to out_features, then symmetric FastICA."""
     return nn.Sequential(
-        PCA(out_features),
-        FastICA(out_features, fun=fun, max_iter=max_iter, tol=tol, seed=seed),
+        PCA(out_features, clip=True),
+        FastICA(out_features, fun=fun, max_iter=max_iter, tol=tol, seed=seed, clip=True),
     )

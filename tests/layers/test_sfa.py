@@ -7,7 +7,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from torch_sfa import SFA, QuadraticExpansion, fit
+from torch_sfa import PCA, SFA, FastICA, QuadraticExpansion, Whitening, fit
 
 from .conftest import random_walk
 
@@ -143,6 +143,18 @@ def test_too_many_features_suggests_noise():
     x = torch.cat([random_walk(300, 2), torch.zeros(300, 3, dtype=torch.float64)], -1)
     with pytest.raises(ValueError, match="SFA.*Noise"):
         SFA(4).fit(x)
+
+
+@pytest.mark.parametrize("make", [SFA, PCA, Whitening, FastICA])
+def test_clip_makes_out_features_an_upper_bound(make):
+    x = torch.cat([random_walk(400, 3, seed=5), torch.zeros(400, 2, dtype=torch.float64)], -1)
+    with pytest.raises(ValueError, match=f"{make.__name__}.*usable rank 3.*clip=True"):
+        make(4).fit(x)
+    layer = make(4, clip=True).fit(x)
+    y = layer(x)
+    assert y.shape == (400, 3)
+    assert bool(torch.isfinite(y).all())
+    assert make(2, clip=True).fit(x)(x).shape == (400, 2)
 
 
 def test_sign_convention_largest_coefficient_positive_and_deterministic():

@@ -9,7 +9,6 @@ features for the policy, and correlates all outputs with the driving force on fr
 from __future__ import annotations
 
 import logging
-import re
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -20,6 +19,7 @@ from torch import Tensor, nn
 from tqdm.auto import tqdm
 
 from torch_sfa.config_checks import ConfigError, check_k
+from torch_sfa.fitting import fit
 from torch_sfa.pipeline import (
     PolicyFeatures,
     build_stack,
@@ -125,52 +125,6 @@ def _leaves(module: nn.Module) -> list[nn.Module]:
     return [module]
 
 
-def _cap_out_features(layer: nn.Module, i: int, x: Tensor) -> None:
-    """Let a layer asked for more outputs than its input has columns give them all.
-
-    The thesis stack asks every SFA layer for 32 features; on a 5x5 image (25 pixels) or the
-    5-D driving force the first layers can only give as many as their input is wide, and
-    the expansions after them widen the signal again.
-    """
-    want, width = getattr(layer, "out_features", None), int(x.shape[-1])
-    if isinstance(want, int) and want > width:
-        log.info(
-            "layer %d (%s): out_features %d > input width %d, using %d",
-            i,
-            type(layer).__name__,
-            want,
-            width,
-            width,
-        )
-        layer.out_features = width
-
-
-_RANK = re.compile(r"out_features=(\d+) exceeds the usable rank (\d+)")
-
-
-def _fit_capped(layer: nn.Module, i: int, x: Tensor, starts: Tensor) -> None:
-    """Fit one layer; when it is asked for more outputs than its input's rank, give all.
-
-    The layers refuse (ValueError "out_features=K exceeds the usable rank R"): right for a
-    library, but the thesis stack asks every layer for 32 and must run on 5x5 images.
-    """
-    from torch_sfa import fit
-
-    _cap_out_features(layer, i, x)
-    try:
-        fit(layer, x, episode_starts=starts)
-    except ValueError as err:
-        match = _RANK.search(str(err))
-        if match is None or not isinstance(getattr(layer, "out_features", None), int):
-            raise
-        rank = int(match.group(2))
-        log.warning(
-            "layer %d (%s): input rank %d, using %d outputs", i, type(layer).__name__, rank, rank
-        )
-        layer.out_features = rank
-        fit(layer, x, episode_starts=starts)
-
-
 def fit_stack(cfg: DictConfig, data: Data, device: torch.device) -> tuple[nn.Module, float]:
     """Fit the `features` stack on the collected data; return it (eval mode) and the seconds.
 
@@ -192,7 +146,7 @@ def fit_stack(cfg: DictConfig, data: Data, device: torch.device) -> tuple[nn.Mod
     ):
         for i, m in enumerate(layers[: last + 1]):
             if i in fittable:
-                _fit_capped(m, i, x, starts)
+                fit(m, x, episode_starts=starts)
                 bar.update(1)
                 bar.set_postfix(layer=f"{i}:{type(m).__name__}")
             if i < last:

@@ -301,6 +301,30 @@ def whitener(cov: Tensor, rank_tol: float, name: str) -> tuple[Tensor, Tensor, i
     return vecs, vals, int(cov.shape[0] - vals.numel())
 
 
+def check_out_features(name: str, out_features: int | None) -> None:
+    """Constructor check shared by the layers that reduce dimension."""
+    if out_features is not None and (isinstance(out_features, bool) or out_features < 1):
+        raise ValueError(f"{name}: out_features must be an int >= 1 or None, got {out_features}")
+
+
+def output_count(
+    name: str, out_features: int | None, rank: int, deficit: int, width: int, clip: bool
+) -> int:
+    """How many outputs to keep: out_features, all usable directions when None, and at most
+    the usable rank when ``clip`` (otherwise asking for more is a clear error)."""
+    if out_features is None:
+        return rank
+    if out_features <= rank:
+        return out_features
+    if clip:
+        return rank
+    raise ValueError(
+        f"{name}: out_features={out_features} exceeds the usable rank {rank} of the input "
+        f"({deficit} of {width} directions are (near) constant); add torch_sfa.Noise "
+        f"before it, ask for fewer features, or pass clip=True to keep at most {rank}"
+    )
+
+
 def fix_signs(projection: Tensor) -> Tensor:
     """Flip columns so each column's largest-magnitude coefficient is positive."""
     idx = projection.abs().argmax(0, keepdim=True)

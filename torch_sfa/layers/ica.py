@@ -7,7 +7,7 @@ import warnings
 import torch
 from torch import Tensor
 
-from .base import FitLayer, Moments, fix_signs, project, whitener
+from .base import FitLayer, Moments, check_out_features, fix_signs, output_count, project, whitener
 
 _FUNS = {"logcosh": "tanh", "tanh": "tanh", "pow3": "pow3", "cube": "pow3"}
 
@@ -34,14 +34,15 @@ class FastICA(FitLayer):
         max_iter: int = 200,
         tol: float = 1e-4,
         seed: int | None = 0,
+        clip: bool = False,
         rank_tol: float = 1e-10,
     ) -> None:
         super().__init__()
         if fun not in _FUNS:
             raise ValueError(f"FastICA: fun must be one of {sorted(_FUNS)}, got {fun!r}")
-        if out_features is not None and out_features < 1:
-            raise ValueError(f"FastICA: out_features must be >= 1 or None, got {out_features}")
+        check_out_features("FastICA", out_features)
         self.out_features = out_features
+        self.clip = clip
         self.fun = fun
         self.max_iter = max_iter
         self.tol = tol
@@ -59,13 +60,8 @@ class FastICA(FitLayer):
     def _solve(self) -> None:
         name = type(self).__name__
         mean, cov = self._stats["moments"].mean_cov()
-        vecs, vals, _ = whitener(cov, self.rank_tol, name)
-        k = self.out_features or vals.numel()
-        if k > vals.numel():
-            raise ValueError(
-                f"{name}: out_features={k} exceeds the usable rank {vals.numel()} of the input; "
-                "add torch_sfa.Noise first or ask for fewer components"
-            )
+        vecs, vals, deficit = whitener(cov, self.rank_tol, name)
+        k = output_count(name, self.out_features, vals.numel(), deficit, cov.shape[0], self.clip)
         white = vecs[:, :k] * vals[:k].rsqrt()
         z = torch.cat(self._stats["chunks"]).sub_(mean) @ white
         w, n_iter, converged = _symmetric_fastica(

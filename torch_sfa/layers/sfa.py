@@ -5,7 +5,15 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from .base import FitLayer, Moments, fix_signs, project, whitener
+from .base import (
+    FitLayer,
+    Moments,
+    check_out_features,
+    fix_signs,
+    output_count,
+    project,
+    whitener,
+)
 
 #: time steps are processed in blocks of about this many elements (float64 copies)
 _BLOCK_ELEMENTS = 1 << 23
@@ -27,6 +35,9 @@ class SFA(FitLayer):
     have zero mean, unit variance (ddof=0) and are decorrelated; ``delta[j]`` is the mean
     squared forward difference of output j, ascending (slowest first).
 
+    ``out_features`` larger than the usable rank is an error, unless ``clip=True`` makes it
+    an upper bound (the thesis stack asks 32 features of a 25-pixel 5x5 image).
+
     Sign convention: in each column of ``projection`` the coefficient of largest
     magnitude is positive (deterministic and independent of chunking and data order).
 
@@ -41,13 +52,14 @@ class SFA(FitLayer):
         self,
         out_features: int | None = None,
         *,
+        clip: bool = False,
         rank_tol: float = 1e-10,
         matmul_dtype: torch.dtype = torch.float64,
     ) -> None:
         super().__init__()
-        if out_features is not None and out_features < 1:
-            raise ValueError(f"SFA: out_features must be >= 1 or None, got {out_features}")
+        check_out_features("SFA", out_features)
         self.out_features = out_features
+        self.clip = clip
         self.rank_tol = rank_tol
         self.matmul_dtype = matmul_dtype
         self.register_buffer("rank_deficit", torch.zeros((), dtype=torch.long))
@@ -98,13 +110,7 @@ class SFA(FitLayer):
         mean, cov = st["moments"].mean_cov()
         vecs, vals, deficit = whitener(cov, self.rank_tol, name)
         white = vecs * vals.rsqrt()
-        k = self.out_features or vals.numel()
-        if k > vals.numel():
-            raise ValueError(
-                f"{name}: out_features={k} exceeds the usable rank {vals.numel()} of the input "
-                f"({deficit} of {cov.shape[0]} directions are (near) constant); add "
-                "torch_sfa.Noise before SFA or ask for fewer features"
-            )
+        k = output_count(name, self.out_features, vals.numel(), deficit, cov.shape[0], self.clip)
         dcov = white.T @ (st["dscatter"] / st["nd"]) @ white
         dvals, dvecs = torch.linalg.eigh((dcov + dcov.T) * 0.5)
         self.mean = mean

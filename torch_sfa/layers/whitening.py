@@ -5,11 +5,22 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from .base import FitLayer, Moments, fix_signs, project, whitener
+from .base import (
+    FitLayer,
+    Moments,
+    check_out_features,
+    fix_signs,
+    output_count,
+    project,
+    whitener,
+)
 
 
 class _CovarianceLayer(FitLayer):
-    """Shared fitting of the mean and covariance (ddof=0, float64, shifted)."""
+    """Shared fitting of the mean and covariance (ddof=0, float64, shifted).
+
+    ``out_features`` above the usable rank is an error unless ``clip=True``.
+    """
 
     _fitted = ("mean", "projection", "explained_variance")
 
@@ -17,15 +28,14 @@ class _CovarianceLayer(FitLayer):
         self,
         out_features: int | None = None,
         *,
+        clip: bool = False,
         rank_tol: float = 1e-10,
         matmul_dtype: torch.dtype = torch.float64,
     ) -> None:
         super().__init__()
-        if out_features is not None and out_features < 1:
-            raise ValueError(
-                f"{type(self).__name__}: out_features must be >= 1 or None, got {out_features}"
-            )
+        check_out_features(type(self).__name__, out_features)
         self.out_features = out_features
+        self.clip = clip
         self.rank_tol = rank_tol
         self.matmul_dtype = matmul_dtype
         self.register_buffer("rank_deficit", torch.zeros((), dtype=torch.long))
@@ -39,13 +49,7 @@ class _CovarianceLayer(FitLayer):
         name = type(self).__name__
         mean, cov = self._stats["moments"].mean_cov()
         vecs, vals, deficit = whitener(cov, self.rank_tol, name)
-        k = self.out_features or vals.numel()
-        if k > vals.numel():
-            raise ValueError(
-                f"{name}: out_features={k} exceeds the usable rank {vals.numel()} of the input "
-                f"({deficit} of {cov.shape[0]} directions are (near) constant); add "
-                "torch_sfa.Noise first or ask for fewer features"
-            )
+        k = output_count(name, self.out_features, vals.numel(), deficit, cov.shape[0], self.clip)
         self.mean = mean
         self.explained_variance = vals[:k]
         self.projection = self._projection(fix_signs(vecs[:, :k]), vals[:k])
