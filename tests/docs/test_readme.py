@@ -1,0 +1,22 @@
+"""The README's library example runs as printed and its gradient claim holds."""
+
+import re
+from pathlib import Path
+
+import torch
+
+README = Path(__file__).resolve().parents[2] / "README.md"
+
+
+def test_readme_example_runs_and_gradients_reach_the_encoder():
+    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), re.S)
+    assert blocks, "README has no python example"
+    namespace: dict = {}
+    exec(compile(blocks[0], str(README), "exec"), namespace)
+    head = namespace["model"][1]
+    assert head.weight.grad is not None and bool(torch.isfinite(head.weight.grad).all())
+    assert float(head.weight.grad.abs().sum()) > 0
+    eta = namespace["eta"]
+    assert eta.shape == (32,) and bool(torch.isfinite(eta).all())
+    # the slowest feature of a Pong video is much slower than the fastest
+    assert float(eta.min()) < 0.5 * float(eta.max())
