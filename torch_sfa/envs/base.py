@@ -27,6 +27,21 @@ def where_state(mask: Tensor, a: Any, b: Any) -> Any:
     return type(a)(**out)
 
 
+def take_state(state: Any, idx: Tensor) -> Any:
+    """The sub-batch ``idx`` of a state dataclass of ``(B,)`` tensors."""
+    return type(state)(**{f.name: getattr(state, f.name)[idx] for f in dataclasses.fields(state)})
+
+
+def put_state(state: Any, idx: Tensor, sub: Any) -> Any:
+    """A copy of ``state`` with the rows ``idx`` replaced by the sub-batch ``sub``."""
+    out = {}
+    for f in dataclasses.fields(state):
+        x = getattr(state, f.name).clone()
+        x[idx] = getattr(sub, f.name)
+        out[f.name] = x
+    return type(state)(**out)
+
+
 class VectorEnv:
     """Gymnasium-style batched environment; subclasses set the pure functions.
 
@@ -142,12 +157,9 @@ class VectorEnv:
         self._require_reset()
         action = self._check_action(action)
         active = self._check_active(active)
-        old = self._state
-        state, reward, terminated, truncated = self._step_state(old, action, self.params)
-        if active is not None:
-            terminated = terminated & active
-            truncated = truncated & active
-            reward = reward * active
+        if active is not None and not bool(active.all()):
+            return self._step_active(action, active)
+        state, reward, terminated, truncated = self._step_state(self._state, action, self.params)
         done = terminated | truncated
         any_done = bool(done.any())
         if any_done:
@@ -155,19 +167,48 @@ class VectorEnv:
                 self.params, self.num_envs, self.generator, self.device, self.dtype
             )
             state = where_state(done, fresh, state)
-        if active is not None:
-            state = where_state(active, state, old)
         self._state = state
         frame = self._draw(state)
         if self.time_frame:
-            prev = self._frame
-            if any_done:
-                prev = torch.where(done[:, None, None], frame, prev)
-            if active is not None:
-                prev = torch.where(active[:, None, None], prev, self._prev)
-            self._prev = prev
+            self._prev = (
+                torch.where(done[:, None, None], frame, self._frame) if any_done else self._frame
+            )
         self._frame = frame
         return self._obs(), reward, terminated, truncated, {"episode_starts": done}
+
+    def _step_active(
+        self, action: Tensor, active: Tensor
+    ) -> tuple[Tensor, Tensor, Tensor, Tensor, dict[str, Tensor]]:
+        """``step`` of the active environments only: the frozen ones cost nothing but a copy
+        (a rollout whose episodes end at different times shrinks as they finish)."""
+        idx = active.nonzero().squeeze(1)
+        sub, r, te, tr = self._step_state(take_state(self._state, idx), action[idx], self.params)
+        done = te | tr
+        if bool(done.any()):
+            fresh = self._reset_state(
+                self.params, idx.numel(), self.generator, self.device, self.dtype
+            )
+            sub = where_state(done, fresh, sub)
+        self._state = put_state(self._state, idx, sub)
+        frame_sub = self._render(sub, self.params)
+        if self.time_frame:
+            prev = self._prev.clone()
+            prev[idx] = torch.where(done[:, None, None], frame_sub, self._frame[idx])
+            self._prev = prev
+        frame = self._frame.clone()
+        frame[idx] = frame_sub
+        self._frame = frame
+        reward = torch.zeros(self.num_envs, dtype=r.dtype, device=self.device)
+        terminated = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        truncated = torch.zeros_like(terminated)
+        reward[idx], terminated[idx], truncated[idx] = r, te, tr
+        return (
+            self._obs(),
+            reward,
+            terminated,
+            truncated,
+            {"episode_starts": terminated | truncated},
+        )
 
     # ---------------------------------------------------------------- helpers
     def _draw(self, state: Any) -> Tensor:

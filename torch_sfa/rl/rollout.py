@@ -35,9 +35,11 @@ def rollout(
     features module maps the flattened observations (N, D) (``source="frames"``) or
     ``env.driving_force`` (N, F) (``source="driving_force"``) to (N, k) under no_grad;
     ``features=None`` is the identity. ``policy`` defaults to ``LinearPolicy(k, bias)``
-    with bias inferred from n (k + 1 or k). Finished episodes are frozen with the
-    env's ``active`` mask; reward counts only while active; stops when all are done or
-    after ``max_steps``.
+    with bias inferred from n (k + 1 or k); a custom ``policy(params (M, n), features (M, k))``
+    returns (M,) actions for the M active episodes. Finished episodes are frozen with the
+    env's ``active`` mask and drop out of the feature and policy computation (the env steps
+    only the active ones), so a generation costs what its episodes cost; reward counts only
+    while active; stops when all are done or after ``max_steps``.
     """
     if params.ndim != 3:
         raise ValueError(f"rollout: params must have shape (R, P, n), got {tuple(params.shape)}")
@@ -57,26 +59,23 @@ def rollout(
     with torch.no_grad():
         obs, _ = env.reset(seed=seed)
         active = torch.ones(N, dtype=torch.bool, device=device)
+        idx = torch.arange(N, device=device)  # the active episodes
         returns = torch.zeros(N, dtype=torch.float64, device=device)
         lengths = torch.zeros(N, dtype=torch.int64, device=device)
-        theta = params.to(device)
+        theta = params.to(device).reshape(N, n)
         steps = 0
         for _ in range(int(max_steps)):
             x = obs.reshape(N, -1) if source == "frames" else env.driving_force
-            f = feat(x)
-            if f.ndim != 2 or f.shape[0] != N:
+            m = idx.numel()
+            f = feat(x if m == N else x[idx])  # features of the active episodes only
+            if f.ndim != 2 or f.shape[0] != m:
                 raise ValueError(
-                    f"rollout: features must map ({N}, D) to ({N}, k), got {tuple(f.shape)}"
+                    f"rollout: features must map ({m}, D) to ({m}, k), got {tuple(f.shape)}"
                 )
             if policy is None:
-                k = f.shape[1]
-                if n not in (k, k + 1):
-                    raise ValueError(
-                        f"rollout: params have n = {n} but a linear policy on {k} features "
-                        f"needs {k + 1} (with bias) or {k}"
-                    )
-                policy = LinearPolicy(k, bias=n == k + 1)
-            action = policy(theta, f.reshape(R, P, -1)).reshape(N)
+                policy = _default_policy(f.shape[1], n)
+            action = torch.zeros(N, dtype=f.dtype, device=device)
+            action[idx] = policy(theta if m == N else theta[idx], f).reshape(m).to(f.dtype)
             obs, reward, terminated, truncated, _ = env.step(action, active=active)
             returns += torch.where(active, reward.to(returns.dtype), 0.0)
             lengths += active
@@ -84,4 +83,14 @@ def rollout(
             steps += 1
             if not bool(active.any()):
                 break
+            idx = active.nonzero().squeeze(1)
     return RolloutResult(returns.reshape(R, P), lengths.reshape(R, P), steps)
+
+
+def _default_policy(k: int, n: int) -> LinearPolicy:
+    if n not in (k, k + 1):
+        raise ValueError(
+            f"rollout: params have n = {n} but a linear policy on {k} features "
+            f"needs {k + 1} (with bias) or {k}"
+        )
+    return LinearPolicy(k, bias=n == k + 1)
