@@ -46,11 +46,15 @@ def pca_ica_stack(
     out_features: int = 32,
     *,
     fun: str = "logcosh",
-    max_iter: int = 200,
+    max_iter: int = 1000,
     tol: float = 1e-4,
     seed: int | None = 0,
 ) -> nn.Sequential:
-    """PCA+ICA baseline: PCA reduction to out_features, then symmetric FastICA."""
+    """PCA+ICA baseline: PCA reduction to out_features, then symmetric FastICA.
+
+    32 components of image data need more fixed-point iterations than FastICA's default
+    200 (non-Gaussianity is weak in most of them), hence max_iter=1000.
+    """
     return nn.Sequential(
         PCA(out_features, clip=True),
         FastICA(out_features, fun=fun, max_iter=max_iter, tol=tol, seed=seed, clip=True),
