@@ -1,5 +1,6 @@
 """Noise: active only in training mode, reproducible, relative scaling."""
 
+import pytest
 import torch
 
 from torch_sfa import Noise
@@ -36,3 +37,20 @@ def test_gradient_passes_through():
     x = torch.randn(10, 2, requires_grad=True)
     Noise(0.1, seed=0)(x).sum().backward()
     torch.testing.assert_close(x.grad, torch.ones_like(x))
+
+
+def test_relative_total_scales_with_the_total_spread():
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(20000, 16, generator=g, dtype=torch.float64) * torch.arange(1, 17)
+    total = float(x.var(0, correction=0).sum().sqrt())
+    rms = float(x.var(0, correction=0).mean().sqrt())
+    noisy_total = Noise(0.01, relative="total", seed=1).train()(x) - x
+    noisy_rms = Noise(0.01, relative=True, seed=1).train()(x) - x
+    assert abs(float(noisy_total.std()) / (0.01 * total) - 1) < 0.02
+    assert abs(float(noisy_rms.std()) / (0.01 * rms) - 1) < 0.02
+    assert total == pytest.approx(rms * 4, rel=1e-12)  # sqrt(16) features
+
+
+def test_relative_rejects_unknown_modes():
+    with pytest.raises(ValueError, match="Noise: relative must be"):
+        Noise(0.1, relative="pixel")

@@ -11,9 +11,12 @@ from .base import SUPPORTED_DTYPES
 class Noise(nn.Module):
     """Adds N(0, std^2) noise in training mode; the identity in eval mode.
 
-    relative=True scales ``std`` by the input's RMS standard deviation,
-    sqrt(mean_i var_i) over the features, estimated (ddof=0) on each chunk, so one
-    setting suits pixels and unit-variance SFA outputs alike. Randomness: an explicit
+    ``relative`` scales ``std`` by a spread of the input estimated (ddof=0) on each chunk:
+    ``True`` or ``"feature"`` by its RMS standard deviation sqrt(mean_i var_i), so one
+    setting suits pixels and unit-variance SFA outputs alike; ``"total"`` by its total
+    standard deviation sqrt(sum_i var_i), so one setting suits images of every size (the
+    per-pixel spread of a small moving object shrinks as the image grows; measured on Pong
+    from 5x5 to 50x50, see docs/results.md). Randomness: an explicit
     ``generator`` (it must live on the data's device), or ``seed`` (a generator per
     device, created lazily and seeded with ``seed``), or torch's global RNG.
     """
@@ -22,7 +25,7 @@ class Noise(nn.Module):
         self,
         std: float,
         *,
-        relative: bool = False,
+        relative: bool | str = False,
         seed: int | None = None,
         generator: torch.Generator | None = None,
     ) -> None:
@@ -31,6 +34,10 @@ class Noise(nn.Module):
             raise ValueError(f"Noise: std must be >= 0, got {std}")
         if seed is not None and generator is not None:
             raise ValueError("Noise: give seed or generator, not both")
+        if relative not in (False, True, "feature", "total"):
+            raise ValueError(
+                f"Noise: relative must be False, True, 'feature' or 'total', got {relative!r}"
+            )
         self.std = float(std)
         self.relative = relative
         self.seed = seed
@@ -61,7 +68,8 @@ class Noise(nn.Module):
         std = self.std
         if self.relative:
             x2 = x.detach().reshape(-1, x.shape[-1]) if x.ndim else x.detach().reshape(1, 1)
-            var = x2.var(0, correction=0).mean() if x2.shape[0] > 1 else x2.new_zeros(())
+            var = x2.var(0, correction=0) if x2.shape[0] > 1 else x2.new_zeros(1)
+            var = var.sum() if self.relative == "total" else var.mean()
             std = std * float(var.sqrt())
         if std == 0:
             return x
