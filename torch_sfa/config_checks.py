@@ -119,6 +119,9 @@ def resolve_threads(value: Any, parallel_jobs: int | None) -> int:
     return value
 
 
+WALK_KEYS = ("rate", "noise", "retarget_prob")
+
+
 def _check_task(cfg: DictConfig) -> None:
     _one_of(cfg, "task.name", TASKS)
     if cfg.task.name == "pong":
@@ -131,6 +134,19 @@ def _check_task(cfg: DictConfig) -> None:
         _int_at_least(cfg, "task.height", 3)
     _int_at_least(cfg, "task.max_steps", 1, optional=True)
     _bool(cfg, "task.time_frame")
+    walk = cfg.task.get("walk")
+    if walk is not None:
+        for key in walk:
+            if key not in WALK_KEYS:
+                raise ConfigError(
+                    f"task.walk.{key}", walk[key], f"is not a RandomWalk setting {WALK_KEYS}"
+                )
+        rate, retarget = walk.get("rate"), walk.get("retarget_prob")
+        if rate is not None and not (_is_number(rate) and 0 < rate <= 1):
+            raise ConfigError("task.walk.rate", rate, "must be a number in (0, 1]")
+        if retarget is not None and not (_is_number(retarget) and 0 <= retarget <= 1):
+            raise ConfigError("task.walk.retarget_prob", retarget, "must be a number in [0, 1]")
+        _positive(cfg, "task.walk.noise", optional=True, zero=True)
 
 
 def _check_features(cfg: DictConfig) -> None:

@@ -26,7 +26,7 @@ from torch import Tensor, nn
 
 from torch_sfa.config_checks import ConfigError, import_target
 
-RESERVED_TASK_KEYS = ("name",)
+RESERVED_TASK_KEYS = ("name", "walk")  # task keys that are not environment parameters
 
 
 def derive_seed(seed: int, *tags: int | str) -> int:

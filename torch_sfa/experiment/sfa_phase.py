@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import torch
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 from torch import Tensor, nn
 from tqdm.auto import tqdm
 
@@ -43,6 +43,12 @@ class Data:
     starts: Tensor  # (B, T) bool episode starts
 
 
+def walk_kwargs(task: DictConfig) -> dict[str, float]:
+    """RandomWalk keyword arguments from ``task.walk`` (null values: the default)."""
+    walk = OmegaConf.to_container(task.walk, resolve=True) if task.get("walk") else {}
+    return {k: float(v) for k, v in walk.items() if v is not None}
+
+
 def collect_data(cfg: DictConfig, device: torch.device, frames: int, tag: str) -> Data:
     """Random-walk data of ``frames`` frames in total from ``collect.envs`` environments."""
     from torch_sfa.envs import RandomWalk, collect
@@ -57,7 +63,8 @@ def collect_data(cfg: DictConfig, device: torch.device, frames: int, tag: str) -
         unit="frame",
         disable=not cfg.logging.progress,
     ) as bar:
-        walk = RandomWalk(seed=seed + 1)  # what collect() uses by default, plus a counter
+        # the task's random walk (task.walk: RandomWalk settings; absent = its defaults)
+        walk = RandomWalk(**walk_kwargs(cfg.task), seed=seed + 1)
 
         def policy(obs: Tensor, env: Any) -> Tensor:
             bar.update(envs)
