@@ -1,0 +1,96 @@
+"""Small versions of the thesis experiments (docs/results.md): each checks the direction of a
+published result on a short run, so a change that breaks a result fails the suite."""
+
+import pytest
+import torch
+
+import torch_sfa
+from torch_sfa.envs import CartPole, Pong, RandomWalk, collect
+from torch_sfa.optim import FEM
+from torch_sfa.rl import rollout
+
+PONG_WALK = {"rate": 1.0, "noise": 0.0, "retarget_prob": 0.2}  # conf/task/pong.yaml
+
+
+def _pong_data(size: int, envs: int, steps: int, seed: int):
+    return collect(
+        Pong(envs, image_size=size, seed=seed), steps, RandomWalk(**PONG_WALK, seed=seed)
+    )
+
+
+@pytest.fixture(scope="module")
+def pong10():
+    """The thesis stack fitted on a short 10x10 random walk, and held-out data."""
+    train = _pong_data(10, 16, 600, seed=0)
+    stack = torch_sfa.fit(
+        torch_sfa.stacks.sfa_stack(seed=0), train.frames, episode_starts=train.episode_starts
+    )
+    test = _pong_data(10, 16, 500, seed=1000)
+    return stack, train, test
+
+
+def test_table_4_1_sfa_finds_ball_y_and_paddle_at_10x10(pong10):
+    stack, _, test = pong10
+    _, corr = torch_sfa.best_correlations(stack(test.frames), test.driving_force)
+    ball_x, ball_y, dir_x, dir_y, paddle = corr.abs().tolist()
+    assert ball_y > 0.8 and paddle > 0.8 and ball_x > 0.7
+    # the direction is not in a single frame (the thesis: "do not make sense")
+    assert dir_y < 0.5
+
+
+def test_sfa_beats_pca_on_the_ball(pong10):
+    stack, train, test = pong10
+    pca = torch_sfa.fit(torch_sfa.stacks.pca_stack(8), train.frames)
+    _, c_sfa = torch_sfa.best_correlations(stack(test.frames)[..., :8], test.driving_force)
+    _, c_pca = torch_sfa.best_correlations(pca(test.frames), test.driving_force)
+    assert float(c_sfa.abs()[1]) > float(c_pca.abs()[1]) + 0.05  # ball_y
+
+
+def test_figure_4_1_a_few_features_are_slower_than_every_pixel(pong10):
+    stack, train, _ = pong10
+    _, eta_px = torch_sfa.slowness(train.frames, train.episode_starts)
+    _, eta_y = torch_sfa.slowness(stack(train.frames), train.episode_starts)
+    slower = int((eta_y < eta_px.min()).sum())
+    assert 1 <= slower <= 16  # thesis: 8-9 at 10x10
+
+
+def test_figure_4_8_walls_are_constant_only_in_large_images():
+    for size, constant in ((5, False), (20, True)):
+        data = _pong_data(size, 4, 200, seed=0)
+        var = data.frames.reshape(-1, size * size).var(0)
+        assert bool((var == 0).any()) is constant
+
+
+def test_section_4_2_cartpole_driving_force_is_faster_than_the_slowest_features():
+    env = CartPole(16, width=30, height=6, seed=0)
+    data = collect(env, 600, seed=0)
+    stack = torch_sfa.fit(
+        torch_sfa.stacks.sfa_stack(layers=2, seed=0),
+        data.frames,
+        episode_starts=data.episode_starts,
+    )
+    _, eta_y = torch_sfa.slowness(stack(data.frames), data.episode_starts)
+    _, eta_df = torch_sfa.slowness(data.driving_force, data.episode_starts)
+    assert float(eta_y[0]) < float(eta_df.min())
+
+
+def test_figure_4_9_fem_learns_pong_on_the_driving_force():
+    """RL on the (standardized) driving force: the mean reward rises within 300 episodes."""
+    data = _pong_data(10, 8, 300, seed=0)
+    df = data.driving_force.reshape(-1, 5)
+    mean, std = df.mean(0), df.std(0).clamp_min(1e-6)
+
+    def features(x):
+        return (x - mean) / std
+
+    runs, popsize, generations = 8, 10, 30
+    fem = FEM(torch.zeros(runs, 6), std=0.5, seed=0, inflation=1.2)
+    curve = []
+    for g in range(generations):
+        params = fem.ask(popsize)
+        env = Pong(runs * popsize, image_size=5, seed=g)
+        result = rollout(env, features, params, 1000, source="driving_force", seed=g)
+        fem.tell(params, result.returns.float())
+        curve.append(float(result.returns.mean()))
+    first, last = sum(curve[:5]) / 5, sum(curve[-5:]) / 5
+    assert last > first + 1.0, curve
