@@ -19,6 +19,28 @@ def make_generator(seed: int | None, device: torch.device) -> torch.Generator:
     return gen
 
 
+def check_told(
+    name: str, center: Tensor, samples: Tensor, fitness: Tensor
+) -> tuple[Tensor, Tensor]:
+    """Validate what a ``tell`` gets: samples (..., P, d) and fitness (..., P) matching the
+    center's batch, no NaN fitness; return both in the center's dtype and device."""
+    batch, d = center.shape[:-1], center.shape[-1]
+    samples = torch.as_tensor(samples, device=center.device).to(center.dtype)
+    fitness = torch.as_tensor(fitness, device=center.device).to(center.dtype)
+    if samples.ndim != center.ndim + 1 or samples.shape[:-2] != batch or samples.shape[-1] != d:
+        raise ValueError(
+            f"{name}: samples must have shape {(*batch, 'P', d)}, got {tuple(samples.shape)}"
+        )
+    if fitness.shape != samples.shape[:-1]:
+        raise ValueError(
+            f"{name}: fitness must have shape {tuple(samples.shape[:-1])}, "
+            f"got {tuple(fitness.shape)}"
+        )
+    if torch.isnan(fitness).any():
+        raise ValueError(f"{name}: fitness contains NaN")
+    return samples, fitness
+
+
 class SearchOptimizer:
     """Holds a functional optimizer's NamedTuple state and generator; higher fitness is better.
 

@@ -40,7 +40,7 @@ from typing import NamedTuple
 import torch
 from torch import Tensor
 
-from .base import SearchOptimizer
+from .base import SearchOptimizer, check_told
 from .shaping import _check_top_fraction, _cumulative_table, _tied_utility
 
 __all__ = ["FEMState", "fem_init", "fem_ask", "fem_tell", "DEFAULTS", "PYBRAIN"]
@@ -191,20 +191,8 @@ def fem_tell(state: FEMState, samples: Tensor, fitness: Tensor) -> FEMState:
     """Tell fitnesses (..., P) (higher is better) of ``samples`` (..., P, d), in order."""
     name = "fem_tell"
     c = state.center
-    batch, d = c.shape[:-1], c.shape[-1]
-    samples = torch.as_tensor(samples, device=c.device).to(c.dtype)
-    fitness = torch.as_tensor(fitness, device=c.device).to(c.dtype)
-    if samples.ndim != c.ndim + 1 or samples.shape[:-2] != batch or samples.shape[-1] != d:
-        raise ValueError(
-            f"{name}: samples must have shape {(*batch, 'P', d)}, got {tuple(samples.shape)}"
-        )
-    if fitness.shape != samples.shape[:-1]:
-        raise ValueError(
-            f"{name}: fitness must have shape {tuple(samples.shape[:-1])}, "
-            f"got {tuple(fitness.shape)}"
-        )
-    if torch.isnan(fitness).any():
-        raise ValueError(f"{name}: fitness contains NaN")
+    d = c.shape[-1]
+    samples, fitness = check_told(name, c, samples, fitness)
     if not torch.isfinite(samples).all():
         raise ValueError(f"{name}: samples must be finite")
     size = state.window.shape[-1]

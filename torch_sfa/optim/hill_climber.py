@@ -20,7 +20,7 @@ from typing import NamedTuple
 import torch
 from torch import Tensor
 
-from .base import SearchOptimizer
+from .base import SearchOptimizer, check_told
 
 __all__ = ["HCState", "hc_init", "hc_ask", "hc_tell", "HillClimber"]
 
@@ -83,19 +83,7 @@ def hc_tell(
     """Compare the best of the told challengers with the current solution (Metropolis)."""
     c = state.center
     batch, d = c.shape[:-1], c.shape[-1]
-    samples = torch.as_tensor(samples, device=c.device).to(c.dtype)
-    fitness = torch.as_tensor(fitness, device=c.device).to(c.dtype)
-    if samples.ndim != c.ndim + 1 or samples.shape[:-2] != batch or samples.shape[-1] != d:
-        raise ValueError(
-            f"hc_tell: samples must have shape {(*batch, 'P', d)}, got {tuple(samples.shape)}"
-        )
-    if fitness.shape != samples.shape[:-1]:
-        raise ValueError(
-            f"hc_tell: fitness must have shape {tuple(samples.shape[:-1])}, "
-            f"got {tuple(fitness.shape)}"
-        )
-    if torch.isnan(fitness).any():
-        raise ValueError("hc_tell: fitness contains NaN")
+    samples, fitness = check_told("hc_tell", c, samples, fitness)
     best_f, idx = fitness.max(-1)
     best_z = torch.gather(samples, -2, idx[..., None, None].expand(*batch, 1, d)).squeeze(-2)
     better = best_f >= state.fitness
