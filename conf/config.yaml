@@ -20,12 +20,13 @@ step_threads: 1      # at most this many while stepping environments (collection
 
 # SFA phase: random-walk frames from a batch of environments.
 collect:
-  frames: 20000      # total frames over all environments (each env runs frames / envs steps)
-  envs: 10           # independent sequences; time derivatives never cross them
+  frames: 96000      # total frames over all environments (each env runs frames / envs steps);
+                     # fewer overfit the quadratic layers (tuned in docs/results.md, table 4.1)
+  envs: 64           # independent sequences; time derivatives never cross them
 
-# Correlation analysis: fresh random-walk data, the same size as the training data by default.
+# Correlation analysis: fresh random-walk data (64 x 500 frames, as in docs/results.md).
 analysis:
-  frames: ${collect.frames}
+  frames: 32000
 
 # RL phase: rl.runs independent searches, rl.episodes episodes each.  One generation is one
 # batched rollout of rl.runs x rl.popsize environments (each environment plays one episode).

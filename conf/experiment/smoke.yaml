@@ -4,6 +4,8 @@
 collect:
   frames: 400
   envs: 4
+analysis:
+  frames: 400
 rl:
   runs: 2
   episodes: 6

@@ -1,7 +1,5 @@
 # @package _global_
 # The thesis' RL budget (figure 4.9): 100 independent runs x 5000 episodes.
-collect:
-  frames: 50000
 rl:
   runs: 100
   episodes: 5000

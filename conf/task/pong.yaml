@@ -1,5 +1,5 @@
-# One-player Pong (thesis section 3.4.2).  Every key except `name` goes to torch_sfa.envs.Pong;
-# null means the environment's default.
+# One-player Pong (thesis section 3.4.2).  Every key except `name` and `walk` goes to
+# torch_sfa.envs.Pong; null means the environment's default.
 name: pong
 image_size: 10       # pixels per side: 5, 10, 20 or 50 in the thesis
 paddle_speed: 15.0   # percent of the height per step: 15 = Pong_easy, 5 = Pong_hard
@@ -8,3 +8,7 @@ paddle_length: null
 ball_radius: null
 max_steps: null      # step limit per episode (an episode also ends on a miss or 10 bounces)
 time_frame: false    # true: each observation also holds the previous frame (figures 4.5-4.7)
+walk:                # the SFA phase's random walk (torch_sfa.envs.RandomWalk settings):
+  rate: 1.0          # the paddle runs at a random constant speed, re-drawn with
+  noise: 0.0         # probability 0.2 per step: slow ball and paddle features separate
+  retarget_prob: 0.2 # cleanly at every image size (docs/results.md, table 4.1)

@@ -98,9 +98,9 @@ def test_output_dirs_are_under_outputs():
         ("device=tpu", "device"),
         ("features.stack._target_=nowhere.stack", "features.stack._target_"),
         ("optimizer._target_=torch_sfa.optim.Nope", "optimizer._target_"),
-        ("+task.walk.rate=0", "task.walk.rate"),
-        ("+task.walk.retarget_prob=2", "task.walk.retarget_prob"),
-        ("+task.walk.noise=-1", "task.walk.noise"),
+        ("task.walk.rate=0", "task.walk.rate"),
+        ("task.walk.retarget_prob=2", "task.walk.retarget_prob"),
+        ("task.walk.noise=-1", "task.walk.noise"),
         ("+task.walk.speed=1", "task.walk.speed"),
     ],
 )

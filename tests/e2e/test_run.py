@@ -60,6 +60,11 @@ def test_outputs_exist(finished):
     for c in saved["correlation"].values():
         assert isinstance(c["feature"], int) and -1 <= c["corr"] <= 1
     assert saved["episodes"] == 6 and saved["runs"] == 2
+    for key in ("reward_curve", "reward_curve_std"):  # one float per episode (rl.episodes)
+        assert key in saved and len(saved[key]) == 6, key
+        assert all(isinstance(v, float) and math.isfinite(v) for v in saved[key]), key
+    assert len(saved["run_last500_reward"]) == 2
+    assert saved["reward_curve"][-1] == pytest.approx(saved["final_reward"])
     assert all(math.isfinite(e) for e in saved["eta_features"])
 
 

@@ -23,17 +23,28 @@ def summarize(
     - ``eta_features`` (every output feature, in output order), ``eta_driving_force``,
       ``eta_input_min`` (slowest non-constant input), ``k`` and the ``selected`` indices.
     - ``env_steps_per_s``: RL environment steps over the seconds spent in rollouts.
+    - ``reward_curve`` / ``reward_curve_std``: per episode, the mean and the std over runs
+      (``rl.episodes`` floats each), so a sweep can be plotted from metrics.json alone;
+      ``last500_reward``: mean over runs and the last 500 episodes (all when fewer);
+      ``run_last500_reward``: that mean per run (``runs`` floats), e.g. for the fraction of
+      runs that play near-optimally.
     """
     r = history.episode_returns()
     episodes = r.shape[1]
     tail = max(1, math.ceil(episodes / 10))
     curve = r.mean(0)
+    spread = r.std(0, correction=0) if r.shape[0] > 0 else curve
+    last500 = r[:, -min(500, episodes) :] if episodes else r
     steps, roll = sum(history.steps), sum(history.rollout_seconds)
     return {
         "final_reward": float(r[:, -1].mean()),
         "last10_reward": float(r[:, -tail:].mean()),
         "best_reward": float(curve.max()),
         "best_episode_reward": float(r.max()),
+        "last500_reward": float(last500.mean()),
+        "run_last500_reward": [float(v) for v in last500.mean(1).tolist()],
+        "reward_curve": [float(v) for v in curve.tolist()],
+        "reward_curve_std": [float(v) for v in spread.tolist()],
         "correlation": {k: dict(v) for k, v in analysis["correlation"].items()},
         "eta_features": [float(e) for e in analysis["eta_features"].tolist()],
         "eta_driving_force": dict(analysis["eta_driving_force"]),
