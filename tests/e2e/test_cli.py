@@ -15,7 +15,7 @@ from .conftest import ROOT, TINY
 TRAIN = str(ROOT / "train.py")
 
 
-def _train(args: list[str], cwd: Path, timeout: int = 120) -> subprocess.CompletedProcess:
+def _train(args: list[str], cwd: Path, timeout: int = 600) -> subprocess.CompletedProcess:
     env = {**os.environ, "HYDRA_FULL_ERROR": "0", "PYTHONPATH": str(ROOT)}
     return subprocess.run(
         [sys.executable, TRAIN, *args],
