@@ -49,3 +49,12 @@ def test_grad_path_equals_fast_path_and_is_differentiable():
 def test_single_vector_and_dtype():
     y = QuadraticExpansion()(torch.tensor([1.0, 2.0], dtype=torch.float64))
     assert y.dtype == torch.float64 and y.tolist() == [1.0, 2.0, 1.0, 2.0, 4.0]
+
+
+@pytest.mark.parametrize("degree", [2, 3])
+@pytest.mark.parametrize("rows", [1, 7, 300])
+def test_gather_path_equals_block_path(degree, rows):
+    x = torch.randn(rows, 6, dtype=torch.float64)
+    block, gather = PolynomialExpansion(degree), PolynomialExpansion(degree)
+    block.gather_below, gather.gather_below = 0, 10**9
+    torch.testing.assert_close(gather(x), block(x), rtol=1e-14, atol=1e-14)  # product order

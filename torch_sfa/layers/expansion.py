@@ -35,15 +35,41 @@ class PolynomialExpansion(nn.Module):
     Forward works feature-major: in that order the degree-k monomials starting with x_i
     are x_i times a contiguous suffix of the degree-(k-1) rows, so each degree takes n
     broadcast products of whole row blocks (no per-monomial work and no gather; ~2.5x
-    faster than gathering with index tensors). The result is a transposed
-    (non-contiguous) view, which the next SFA consumes without a copy.
+    faster than gathering with index tensors at 4096 rows). The result is a transposed
+    (non-contiguous) view, which the next SFA consumes without a copy. Below
+    ``gather_below`` rows it gathers with cached index tensors instead (faster there).
     """
+
+    #: below this many rows, forward gathers with index tensors instead: for small batches
+    #: (rollouts of a few active episodes) the per-variable loop's launch cost dominates
+    gather_below = 128
 
     def __init__(self, degree: int = 2) -> None:
         super().__init__()
         if degree < 1:
             raise ValueError(f"PolynomialExpansion: degree must be >= 1, got {degree}")
         self.degree = degree
+        self._index_cache: dict[tuple[int, str], list[Tensor]] = {}
+
+    def _indices(self, n: int, device: torch.device) -> list[Tensor]:
+        key = (n, str(device))
+        if key not in self._index_cache:
+            self._index_cache[key] = [
+                monomial_indices(n, k, device).T.contiguous() for k in range(2, self.degree + 1)
+            ]
+        return self._index_cache[key]
+
+    def _gathered(self, x2: Tensor) -> Tensor:
+        """(N, n) -> (N, width) by row gathers of the feature-major input: one product per
+        degree, no loop over n."""
+        xt = x2.T.contiguous()
+        parts = [xt]
+        for idx in self._indices(x2.shape[1], x2.device):
+            prod = xt[idx[0]]
+            for row in idx[1:]:
+                prod = prod * xt[row]
+            parts.append(prod)
+        return torch.cat(parts, 0).T
 
     def output_size(self, n: int) -> int:
         """Number of output features for n inputs: C(n+d, d) - 1."""
@@ -60,6 +86,8 @@ class PolynomialExpansion(nn.Module):
         if self.degree == 1:
             return x
         n, lead = x.shape[-1], x.shape[:-1]
+        if x.numel() < self.gather_below * n:
+            return self._gathered(x.reshape(-1, n)).reshape(*lead, self.output_size(n))
         xt = x.reshape(-1, n).T.contiguous()  # (n, N): rows are features
         width = self.output_size(n)
         grad = torch.is_grad_enabled() and x.requires_grad
