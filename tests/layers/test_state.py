@@ -68,3 +68,15 @@ def test_gradients_reach_a_trainable_layer_before_the_fitted_stack():
     loss.backward()
     assert pre.weight.grad is not None and float(pre.weight.grad.abs().sum()) > 0
     assert all(b.grad is None for b in stack.buffers())
+
+
+def test_forward_follows_refits_and_loaded_state_despite_its_cache():
+    a, b = random_walk(300, 4, seed=1), random_walk(300, 4, seed=2)
+    sfa = SFA(2).fit(a)
+    y_a = sfa(a.float())  # fills the float32 cache
+    sfa.fit(b)
+    expect = (b - sfa.mean) @ sfa.projection
+    torch.testing.assert_close(sfa(b.float()).double(), expect, atol=1e-4, rtol=0)
+    other = SFA(2).fit(a)
+    sfa.load_state_dict(other.state_dict())  # in-place copy into the same buffers
+    torch.testing.assert_close(sfa(a.float()), y_a, atol=1e-5, rtol=0)

@@ -134,6 +134,22 @@ class FitLayer(nn.Module):
         for name in self._fitted:
             self.register_buffer(name, torch.empty(0, dtype=torch.float64))
         self._stats: dict[str, Any] | None = None
+        self._projector: tuple[tuple, Projector] | None = None  # see _project
+
+    def _project(self, x: Tensor) -> Tensor:
+        """(x - mean) @ projection in x's dtype, with the cast projection and bias cached
+        until the buffers change (a rollout calls this thousands of times per second)."""
+        mean, proj = self.mean, self.projection
+        cached = self._projector
+        key = (x.dtype, mean._version, proj._version)
+        if (
+            cached is None
+            or cached[0] != key
+            or cached[1].mean_src is not mean
+            or cached[1].src is not proj
+        ):
+            cached = self._projector = (key, Projector(mean, proj, x.dtype))
+        return cached[1](x)
 
     # -- state -----------------------------------------------------------------
     @property
@@ -333,21 +349,29 @@ def fix_signs(projection: Tensor) -> Tensor:
     return projection * sign
 
 
-def project(x: Tensor, mean: Tensor, projection: Tensor) -> Tensor:
-    """(x - mean) @ projection in x's dtype, folding the mean into a bias when safe."""
-    p = projection.to(x.dtype)
-    lead = x.shape[:-1]
-    x2 = x.reshape(-1, x.shape[-1])
-    if x.dtype == torch.float64 or _fold_is_safe(mean, projection):
-        bias = -(mean.to(projection.dtype) @ projection).to(x.dtype)
-        if x2.shape[0] > 1 and x2.stride(0) == 1:
+class Projector:
+    """(x - mean) @ projection in one dtype, folding the mean into a bias when safe."""
+
+    def __init__(self, mean: Tensor, projection: Tensor, dtype: torch.dtype) -> None:
+        self.mean_src, self.src = mean, projection  # the buffers this was made from
+        self.p = projection.to(dtype)
+        self.p_t = self.p.T.contiguous()
+        self.fold = dtype == torch.float64 or _fold_is_safe(mean, projection)
+        self.bias = -(mean.to(projection.dtype) @ projection).to(dtype)
+        self.bias_col = self.bias[:, None]
+        self.mean = mean.to(dtype)
+
+    def __call__(self, x: Tensor) -> Tensor:
+        lead = x.shape[:-1]
+        x2 = x.reshape(-1, x.shape[-1])
+        if not self.fold:
+            y = (x2 - self.mean) @ self.p
+        elif x2.shape[0] > 1 and x2.stride(0) == 1:
             # feature-major input (e.g. from PolynomialExpansion): stay feature-major
-            y = torch.addmm(bias[:, None], p.T.contiguous(), x2.T).T
+            y = torch.addmm(self.bias_col, self.p_t, x2.T).T
         else:
-            y = torch.addmm(bias, x2, p)
-    else:
-        y = (x2 - mean.to(x.dtype)) @ p
-    return y.reshape(*lead, p.shape[1])
+            y = torch.addmm(self.bias, x2, self.p)
+        return y.reshape(*lead, self.p.shape[1])
 
 
 def _fold_is_safe(mean: Tensor, projection: Tensor) -> bool:

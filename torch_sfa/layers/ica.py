@@ -7,7 +7,7 @@ import warnings
 import torch
 from torch import Tensor
 
-from .base import FitLayer, Moments, check_out_features, fix_signs, output_count, project, whitener
+from .base import FitLayer, Moments, check_out_features, fix_signs, output_count, whitener
 
 _FUNS = {"logcosh": "tanh", "tanh": "tanh", "pow3": "pow3", "cube": "pow3"}
 
@@ -81,7 +81,7 @@ class FastICA(FitLayer):
 
     def forward(self, x: Tensor) -> Tensor:
         x = self._check_forward(x)
-        return project(x, self.mean, self.projection)
+        return self._project(x)
 
     def extra_repr(self) -> str:
         return f"out_features={self.out_features}, fun={self.fun!r}, {super().extra_repr()}"

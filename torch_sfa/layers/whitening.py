@@ -11,7 +11,6 @@ from .base import (
     check_out_features,
     fix_signs,
     output_count,
-    project,
     whitener,
 )
 
@@ -60,7 +59,7 @@ class _CovarianceLayer(FitLayer):
 
     def forward(self, x: Tensor) -> Tensor:
         x = self._check_forward(x)
-        return project(x, self.mean, self.projection)
+        return self._project(x)
 
     def extra_repr(self) -> str:
         return f"out_features={self.out_features}, {super().extra_repr()}"
