@@ -54,6 +54,11 @@ def reward_curve(path: Path, returns: Tensor, title: str = "") -> Path | None:
     ax.plot(x, smoothed, lw=2, label="mean, smoothed")
     ax.set_xlabel("episode")
     ax.set_ylabel("reward")
+    return _finish(plt, fig, ax, title, path)
+
+
+def _finish(plt: Any, fig: Any, ax: Any, title: str, path: Path) -> Path:
+    """Title, legend, layout; write the PNG and free the figure."""
     ax.set_title(title)
     ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
@@ -79,12 +84,7 @@ def eta_plot(path: Path, analysis: Mapping[str, Any], title: str = "") -> Path |
     ax.set_yscale("log")
     ax.set_xlabel("index (sorted for the inputs)")
     ax.set_ylabel("eta")
-    ax.set_title(title)
-    ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _finish(plt, fig, ax, title, path)
 
 
 def slowness_heatmap(path: Path, eta_pixels: Tensor, shape: tuple[int, ...]) -> Path | None:
