@@ -29,6 +29,16 @@ class ConfigError(ValueError):
         super().__init__(f"{key}={value!r}: {why}")
 
 
+def flatten(node: Any, prefix: str = "") -> dict[str, Any]:
+    """Nested mappings -> {"a.b.c": value} (for config tables and config diffs)."""
+    if isinstance(node, Mapping):
+        out: dict[str, Any] = {}
+        for k, v in node.items():
+            out.update(flatten(v, f"{prefix}{k}."))
+        return out
+    return {prefix[:-1]: node}
+
+
 def _is_int(v: Any) -> bool:
     return isinstance(v, int) and not isinstance(v, bool)
 

@@ -14,9 +14,10 @@ def _is_fittable(m: nn.Module) -> bool:
     return callable(getattr(m, "partial_fit", None)) and callable(getattr(m, "finalize", None))
 
 
-def _flatten(module: nn.Module) -> list[nn.Module]:
+def leaves(module: nn.Module) -> list[nn.Module]:
+    """The layers of a (nested) nn.Sequential in order; any other module is one leaf."""
     if isinstance(module, nn.Sequential):
-        return [leaf for child in module for leaf in _flatten(child)]
+        return [leaf for child in module for leaf in leaves(child)]
     return [module]
 
 
@@ -46,7 +47,7 @@ def fit(module: nn.Module, data: Any, *, episode_starts: Any = None) -> nn.Modul
     re-run through the fitted prefix for every fittable layer, so memory stays one chunk
     plus statistics. Runs under no_grad; returns the module in eval mode.
     """
-    layers = _flatten(module)
+    layers = leaves(module)
     fittable = [i for i, m in enumerate(layers) if _is_fittable(m)]
     module.train()
     with torch.no_grad():

@@ -22,20 +22,12 @@ import torch
 from torch import Tensor
 from torch.utils.tensorboard import SummaryWriter
 
+from torch_sfa.config_checks import flatten
+
 
 def open_writer(log_dir: Path) -> SummaryWriter:
     """One writer per job, in the job's output dir (one TensorBoard run per job)."""
     return SummaryWriter(log_dir=str(log_dir))
-
-
-def flatten(node: Any, prefix: str = "") -> dict[str, Any]:
-    """Nested mappings -> {"a.b.c": value}."""
-    if isinstance(node, Mapping):
-        out: dict[str, Any] = {}
-        for k, v in node.items():
-            out.update(flatten(v, f"{prefix}{k}."))
-        return out
-    return {prefix[:-1]: node}
 
 
 def markdown_table(header: tuple[str, ...], rows: list[tuple[Any, ...]]) -> str:

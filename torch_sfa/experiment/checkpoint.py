@@ -22,7 +22,7 @@ from typing import Any
 
 import torch
 
-from torch_sfa.config_checks import ConfigError
+from torch_sfa.config_checks import ConfigError, flatten
 
 FILENAME = "checkpoint.pt"
 VERSION = 1
@@ -74,18 +74,9 @@ def restore_rng(state: Mapping[str, Any]) -> None:
         torch.cuda.set_rng_state_all([s.cpu() for s in state["cuda"]])
 
 
-def _flatten(node: Any, prefix: str = "") -> dict[str, Any]:
-    if isinstance(node, Mapping):
-        out: dict[str, Any] = {}
-        for k, v in node.items():
-            out.update(_flatten(v, f"{prefix}{k}."))
-        return out
-    return {prefix[:-1]: node}
-
-
 def config_diff(saved: Mapping, current: Mapping) -> list[str]:
     """Dotted keys whose values differ, ignoring `IGNORED_KEYS` (and their sub-keys)."""
-    a, b = _flatten(saved), _flatten(current)
+    a, b = flatten(saved), flatten(current)
 
     def ignored(key: str) -> bool:
         return any(key == k or key.startswith(k + ".") for k in IGNORED_KEYS)
@@ -132,10 +123,8 @@ def check_compatible(ckpt: Mapping, config: Mapping, path: Path) -> None:
     """Fail, naming the keys, when the checkpoint was written by a different experiment."""
     diff = config_diff(ckpt["config"], config)
     if diff:
-        shown = ", ".join(
-            f"{k} (checkpoint {_flatten(ckpt['config']).get(k)!r}, now {_flatten(config).get(k)!r})"
-            for k in diff[:5]
-        )
+        old, new = flatten(ckpt["config"]), flatten(config)
+        shown = ", ".join(f"{k} (checkpoint {old.get(k)!r}, now {new.get(k)!r})" for k in diff[:5])
         raise ConfigError("resume", str(path), f"was written with a different config: {shown}")
     done = int(ckpt["rl"]["generation"]) * int(config["rl"]["popsize"])
     if done > int(config["rl"]["episodes"]):

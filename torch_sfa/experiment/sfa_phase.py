@@ -19,7 +19,7 @@ from torch import Tensor, nn
 from tqdm.auto import tqdm
 
 from torch_sfa.config_checks import ConfigError, check_k
-from torch_sfa.fitting import fit
+from torch_sfa.fitting import fit, leaves
 from torch_sfa.pipeline import (
     PolicyFeatures,
     build_stack,
@@ -126,12 +126,6 @@ def _outputs(stack: nn.Module, x: Tensor) -> Tensor:
         return stack.eval()(x)
 
 
-def _leaves(module: nn.Module) -> list[nn.Module]:
-    if isinstance(module, nn.Sequential):
-        return [leaf for child in module for leaf in _leaves(child)]
-    return [module]
-
-
 def fit_stack(cfg: DictConfig, data: Data, device: torch.device) -> tuple[nn.Module, float]:
     """Fit the `features` stack on the collected data; return it (eval mode) and the seconds.
 
@@ -141,7 +135,7 @@ def fit_stack(cfg: DictConfig, data: Data, device: torch.device) -> tuple[nn.Mod
     """
     stack = build_stack(cfg.features, seed=derive_seed(cfg.seed, "stack")).to(device)
     t0 = time.perf_counter()
-    layers = _leaves(stack)
+    layers = leaves(stack)
     fittable = [i for i, m in enumerate(layers) if callable(getattr(m, "partial_fit", None))]
     last = fittable[-1] if fittable else -1
     x, starts = data.inputs, data.starts
