@@ -134,22 +134,6 @@ class FitLayer(nn.Module):
         for name in self._fitted:
             self.register_buffer(name, torch.empty(0, dtype=torch.float64))
         self._stats: dict[str, Any] | None = None
-        self._projector: tuple[tuple, Projector] | None = None  # see _project
-
-    def _project(self, x: Tensor) -> Tensor:
-        """(x - mean) @ projection in x's dtype, with the cast projection and bias cached
-        until the buffers change (a rollout calls this thousands of times per second)."""
-        mean, proj = self.mean, self.projection
-        cached = self._projector
-        key = (x.dtype, mean._version, proj._version)
-        if (
-            cached is None
-            or cached[0] != key
-            or cached[1].mean_src is not mean
-            or cached[1].src is not proj
-        ):
-            cached = self._projector = (key, Projector(mean, proj, x.dtype))
-        return cached[1](x)
 
     # -- state -----------------------------------------------------------------
     @property
@@ -303,6 +287,47 @@ class Moments:
         m = self.sum / self.n
         cov = self.scatter / self.n - torch.outer(m, m)
         return self.shift + m, (cov + cov.T) * 0.5
+
+
+class ProjectionLayer(FitLayer):
+    """A fitted layer whose forward is ``(x - mean) @ projection``: SFA, Whitening, PCA,
+    FastICA. Holds their shared settings: ``out_features`` (an upper bound with
+    ``clip=True``, see `output_count`) and the relative eigenvalue threshold ``rank_tol``.
+    """
+
+    _fitted: tuple[str, ...] = ("mean", "projection")
+
+    def __init__(
+        self, out_features: int | None = None, *, clip: bool = False, rank_tol: float = 1e-10
+    ) -> None:
+        super().__init__()
+        check_out_features(type(self).__name__, out_features)
+        self.out_features = out_features
+        self.clip = clip
+        self.rank_tol = rank_tol
+        self._projector: tuple[tuple, Projector] | None = None  # see _project
+
+    def _project(self, x: Tensor) -> Tensor:
+        """(x - mean) @ projection in x's dtype, with the cast projection and bias cached
+        until the buffers change (a rollout calls this thousands of times per second)."""
+        mean, proj = self.mean, self.projection
+        cached = self._projector
+        key = (x.dtype, mean._version, proj._version)
+        if (
+            cached is None
+            or cached[0] != key
+            or cached[1].mean_src is not mean
+            or cached[1].src is not proj
+        ):
+            cached = self._projector = (key, Projector(mean, proj, x.dtype))
+        return cached[1](x)
+
+    def forward(self, x: Tensor) -> Tensor:
+        x = self._check_forward(x)
+        return self._project(x)
+
+    def extra_repr(self) -> str:
+        return f"out_features={self.out_features}, {super().extra_repr()}"
 
 
 def whitener(cov: Tensor, rank_tol: float, name: str) -> tuple[Tensor, Tensor, int]:

@@ -7,12 +7,12 @@ import warnings
 import torch
 from torch import Tensor
 
-from .base import FitLayer, Moments, check_out_features, fix_signs, output_count, whitener
+from .base import FitLayer, Moments, ProjectionLayer, fix_signs, output_count, whitener
 
 _FUNS = {"logcosh": "tanh", "tanh": "tanh", "pow3": "pow3", "cube": "pow3"}
 
 
-class FastICA(FitLayer):
+class FastICA(ProjectionLayer):
     """Independent components by symmetric FastICA with a tanh ('logcosh') or pow3 ('cube')
     contrast; the PCA+ICA baseline of the thesis.
 
@@ -23,8 +23,6 @@ class FastICA(FitLayer):
     converge (``converged`` / ``n_iter`` tell). Outputs have unit variance; sign: each
     column's largest-magnitude projection coefficient is positive.
     """
-
-    _fitted = ("mean", "projection")
 
     def __init__(
         self,
@@ -37,17 +35,13 @@ class FastICA(FitLayer):
         clip: bool = False,
         rank_tol: float = 1e-10,
     ) -> None:
-        super().__init__()
         if fun not in _FUNS:
             raise ValueError(f"FastICA: fun must be one of {sorted(_FUNS)}, got {fun!r}")
-        check_out_features("FastICA", out_features)
-        self.out_features = out_features
-        self.clip = clip
+        super().__init__(out_features, clip=clip, rank_tol=rank_tol)
         self.fun = fun
         self.max_iter = max_iter
         self.tol = tol
         self.seed = seed
-        self.rank_tol = rank_tol
         self.register_buffer("n_iter", torch.zeros((), dtype=torch.long))
         self.register_buffer("converged", torch.zeros((), dtype=torch.bool))
 
@@ -79,12 +73,8 @@ class FastICA(FitLayer):
         self.n_iter = torch.tensor(n_iter, device=mean.device)
         self.converged = torch.tensor(converged, device=mean.device)
 
-    def forward(self, x: Tensor) -> Tensor:
-        x = self._check_forward(x)
-        return self._project(x)
-
     def extra_repr(self) -> str:
-        return f"out_features={self.out_features}, fun={self.fun!r}, {super().extra_repr()}"
+        return f"out_features={self.out_features}, fun={self.fun!r}, {FitLayer.extra_repr(self)}"
 
 
 def _sym_decorrelate(w: Tensor) -> Tensor:

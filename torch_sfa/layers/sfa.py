@@ -5,20 +5,13 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from .base import (
-    FitLayer,
-    Moments,
-    check_out_features,
-    fix_signs,
-    output_count,
-    whitener,
-)
+from .base import Moments, ProjectionLayer, fix_signs, output_count, whitener
 
 #: time steps are processed in blocks of about this many elements (float64 copies)
 _BLOCK_ELEMENTS = 1 << 23
 
 
-class SFA(FitLayer):
+class SFA(ProjectionLayer):
     """Linear SFA: the projections of the input that vary slowest in time.
 
     Fitting accumulates, in float64 on the data's device, the count, sum and scatter of
@@ -55,11 +48,7 @@ class SFA(FitLayer):
         rank_tol: float = 1e-10,
         matmul_dtype: torch.dtype = torch.float64,
     ) -> None:
-        super().__init__()
-        check_out_features("SFA", out_features)
-        self.out_features = out_features
-        self.clip = clip
-        self.rank_tol = rank_tol
+        super().__init__(out_features, clip=clip, rank_tol=rank_tol)
         self.matmul_dtype = matmul_dtype
         self.register_buffer("rank_deficit", torch.zeros((), dtype=torch.long))
 
@@ -116,10 +105,3 @@ class SFA(FitLayer):
         self.projection = fix_signs(white @ dvecs[:, :k])
         self.delta = dvals[:k].clamp_min(0)
         self.rank_deficit = torch.tensor(deficit, device=mean.device)
-
-    def forward(self, x: Tensor) -> Tensor:
-        x = self._check_forward(x)
-        return self._project(x)
-
-    def extra_repr(self) -> str:
-        return f"out_features={self.out_features}, {super().extra_repr()}"

@@ -5,17 +5,10 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from .base import (
-    FitLayer,
-    Moments,
-    check_out_features,
-    fix_signs,
-    output_count,
-    whitener,
-)
+from .base import Moments, ProjectionLayer, fix_signs, output_count, whitener
 
 
-class _CovarianceLayer(FitLayer):
+class _CovarianceLayer(ProjectionLayer):
     """Shared fitting of the mean and covariance (ddof=0, float64, shifted).
 
     ``out_features`` above the usable rank is an error unless ``clip=True``.
@@ -31,11 +24,7 @@ class _CovarianceLayer(FitLayer):
         rank_tol: float = 1e-10,
         matmul_dtype: torch.dtype = torch.float64,
     ) -> None:
-        super().__init__()
-        check_out_features(type(self).__name__, out_features)
-        self.out_features = out_features
-        self.clip = clip
-        self.rank_tol = rank_tol
+        super().__init__(out_features, clip=clip, rank_tol=rank_tol)
         self.matmul_dtype = matmul_dtype
         self.register_buffer("rank_deficit", torch.zeros((), dtype=torch.long))
 
@@ -56,13 +45,6 @@ class _CovarianceLayer(FitLayer):
 
     def _projection(self, vecs: Tensor, vals: Tensor) -> Tensor:
         raise NotImplementedError
-
-    def forward(self, x: Tensor) -> Tensor:
-        x = self._check_forward(x)
-        return self._project(x)
-
-    def extra_repr(self) -> str:
-        return f"out_features={self.out_features}, {super().extra_repr()}"
 
 
 class Whitening(_CovarianceLayer):
