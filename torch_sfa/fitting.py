@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import torch
@@ -36,7 +37,13 @@ def _apply(m: nn.Module, x: Tensor, starts: Tensor | None) -> Chunk:
     return y, starts
 
 
-def fit(module: nn.Module, data: Any, *, episode_starts: Any = None) -> nn.Module:
+def fit(
+    module: nn.Module,
+    data: Any,
+    *,
+    episode_starts: Any = None,
+    on_layer: Callable[[int, nn.Module], None] | None = None,
+) -> nn.Module:
     """Fit `module` (an nn.Sequential, possibly nested, or a single layer) layer by layer.
 
     Layer i is fitted on the output of layers < i in training mode (so Noise acts);
@@ -46,6 +53,8 @@ def fit(module: nn.Module, data: Any, *, episode_starts: Any = None) -> nn.Modul
     propagated once (each chunk is replaced by the current layer's output); a stream is
     re-run through the fitted prefix for every fittable layer, so memory stays one chunk
     plus statistics. Runs under no_grad; returns the module in eval mode.
+    ``on_layer(i, layer)`` is called after each fittable layer is fitted (e.g. to count
+    layers in a progress bar); ``i`` is the layer's index among the leaves.
     """
     layers = leaves(module)
     fittable = [i for i, m in enumerate(layers) if _is_fittable(m)]
@@ -57,23 +66,28 @@ def fit(module: nn.Module, data: Any, *, episode_starts: Any = None) -> nn.Modul
                     "fit: with a stream factory, episode_starts must travel with the chunks "
                     "as (tensor, starts) tuples"
                 )
-            _fit_stream(layers, fittable, data)
+            _fit_stream(layers, fittable, data, on_layer)
         else:
-            _fit_in_memory(layers, fittable, list(iter_chunks("fit", data, episode_starts)))
+            chunks = list(iter_chunks("fit", data, episode_starts))
+            _fit_in_memory(layers, fittable, chunks, on_layer)
     return module.eval()
 
 
-def _fit_in_memory(layers: list[nn.Module], fittable: list[int], chunks: list[Chunk]) -> None:
+def _fit_in_memory(
+    layers: list[nn.Module], fittable: list[int], chunks: list[Chunk], on_layer: Any
+) -> None:
     last = fittable[-1] if fittable else -1
     for i, m in enumerate(layers[: last + 1]):
         if i in fittable:
             m.fit(chunks)
+            if on_layer is not None:
+                on_layer(i, m)
         if i < last:
             for j, (x, s) in enumerate(chunks):
                 chunks[j] = _apply(m, x, s)  # drop our reference to the input chunk
 
 
-def _fit_stream(layers: list[nn.Module], fittable: list[int], factory: Any) -> None:
+def _fit_stream(layers: list[nn.Module], fittable: list[int], factory: Any, on_layer: Any) -> None:
     for i in fittable:
         m = layers[i]
         m.reset()
@@ -82,3 +96,5 @@ def _fit_stream(layers: list[nn.Module], fittable: list[int], factory: Any) -> N
                 x, s = _apply(prev, x, s)
             m.partial_fit(x, s)
         m.finalize()
+        if on_layer is not None:
+            on_layer(i, m)

@@ -90,3 +90,14 @@ def test_in_memory_fit_leaves_user_chunks_alone_and_streams_timeframes():
         episode_starts=[starts[:200], starts[200:]],
     )
     torch.testing.assert_close(streamed(x), memory(x))
+
+
+def test_on_layer_is_called_once_per_fitted_layer_in_order():
+    x = random_walk(300, 4, seed=7)
+    stack = nn.Sequential(SFA(3), QuadraticExpansion(), SFA(2))
+    seen = []
+    fit(stack, x, on_layer=lambda i, m: seen.append((i, type(m).__name__, m.is_fitted)))
+    assert seen == [(0, "SFA", True), (2, "SFA", True)]
+    seen.clear()
+    fit(stack, lambda: iter([x[:150], x[150:]]), on_layer=lambda i, m: seen.append(i))
+    assert seen == [0, 2]

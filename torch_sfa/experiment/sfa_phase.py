@@ -127,35 +127,19 @@ def _outputs(stack: nn.Module, x: Tensor) -> Tensor:
 
 
 def fit_stack(cfg: DictConfig, data: Data, device: torch.device) -> tuple[nn.Module, float]:
-    """Fit the `features` stack on the collected data; return it (eval mode) and the seconds.
-
-    Does what `torch_sfa.fit(stack, data)` does for in-memory data (each layer fitted on the
-    training-mode output of the layers before it), one layer at a time so the progress bar
-    can count layers.
-    """
+    """Fit the `features` stack on the collected data with `torch_sfa.fit`; return it (eval
+    mode) and the seconds. The progress bar counts fitted layers."""
     stack = build_stack(cfg.features, seed=derive_seed(cfg.seed, "stack")).to(device)
     t0 = time.perf_counter()
-    layers = leaves(stack)
-    fittable = [i for i, m in enumerate(layers) if callable(getattr(m, "partial_fit", None))]
-    last = fittable[-1] if fittable else -1
-    x, starts = data.inputs, data.starts
-    with (
-        torch.no_grad(),
-        tqdm(
-            total=len(fittable), desc="fit", unit="layer", disable=not cfg.logging.progress
-        ) as bar,
-    ):
-        for i, m in enumerate(layers[: last + 1]):
-            if i in fittable:
-                fit(m, x, episode_starts=starts)
-                bar.update(1)
-                bar.set_postfix(layer=f"{i}:{type(m).__name__}")
-            if i < last:
-                m.train()
-                x = m(x)
-                if hasattr(m, "transform_starts"):
-                    starts = m.transform_starts(starts)
-    return stack.eval(), time.perf_counter() - t0
+    total = sum(callable(getattr(m, "partial_fit", None)) for m in leaves(stack))
+    with tqdm(total=total, desc="fit", unit="layer", disable=not cfg.logging.progress) as bar:
+
+        def done(i: int, m: nn.Module) -> None:
+            bar.update(1)
+            bar.set_postfix(layer=f"{i}:{type(m).__name__}")
+
+        fit(stack, data.inputs, episode_starts=data.starts, on_layer=done)
+    return stack, time.perf_counter() - t0
 
 
 def sfa_phase(cfg: DictConfig, device: torch.device, names: tuple[str, ...]) -> SfaResult:
