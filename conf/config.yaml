@@ -33,7 +33,10 @@ analysis:
 rl:
   runs: 10
   episodes: 500
-  popsize: 10              # episodes per search per generation; rl.episodes must be a multiple
+  popsize: 10              # parameter vectors sampled per search per generation
+  episodes_per_sample: 1   # episodes each sampled vector plays (side by side, different starts);
+                           # its fitness is their mean.  rl.episodes counts every episode and
+                           # must be a multiple of popsize x episodes_per_sample
   bias: true               # LinearPolicy bias term
   max_steps: null          # rollout step cap; null = the task's max_steps
   checkpoint_every: 5      # generations between checkpoints (also written at the end / on Ctrl-C)

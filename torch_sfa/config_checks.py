@@ -187,17 +187,18 @@ def _check_features(cfg: DictConfig) -> None:
 
 
 def _check_rl(cfg: DictConfig) -> None:
-    for key in ("runs", "episodes", "popsize", "checkpoint_every"):
+    for key in ("runs", "episodes", "popsize", "episodes_per_sample", "checkpoint_every"):
         _int_at_least(cfg, f"rl.{key}", 1)
     _int_at_least(cfg, "rl.max_steps", 1, optional=True)
     _int_at_least(cfg, "rl.stop_after_episodes", 1, optional=True)
     _bool(cfg, "rl.bias")
-    if cfg.rl.episodes % cfg.rl.popsize:
+    per_generation = cfg.rl.popsize * cfg.rl.episodes_per_sample
+    if cfg.rl.episodes % per_generation:
         raise ConfigError(
             "rl.episodes",
             cfg.rl.episodes,
-            f"must be a multiple of rl.popsize={cfg.rl.popsize}"
-            " (each generation plays rl.popsize episodes per run)",
+            f"must be a multiple of rl.popsize x rl.episodes_per_sample = {per_generation}"
+            " (each generation plays that many episodes per run)",
         )
     opt = cfg.get("optimizer")
     if not isinstance(opt, Mapping) or "_target_" not in opt:

@@ -95,6 +95,8 @@ def test_output_dirs_are_under_outputs():
         ("collect.frames=3", "collect.frames"),
         ("rl.runs=0", "rl.runs"),
         ("rl.episodes=7", "rl.episodes"),
+        ("rl.episodes_per_sample=0", "rl.episodes_per_sample"),
+        ("rl.episodes_per_sample=4", "rl.episodes"),
         ("device=tpu", "device"),
         ("features.stack._target_=nowhere.stack", "features.stack._target_"),
         ("optimizer._target_=torch_sfa.optim.Nope", "optimizer._target_"),

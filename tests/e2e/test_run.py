@@ -166,3 +166,45 @@ def test_ctrl_c_checkpoints_and_resume_matches(tiny, monkeypatch):
     resumed = run(tiny("rl.episodes=9", "resume=true", name="part"))
     for key in SAME:
         assert resumed[key] == full[key], key
+
+
+def test_episodes_per_sample_plays_each_vector_several_times(tiny, monkeypatch):
+    """rl.episodes_per_sample=2: each sampled vector plays 2 episodes side by side, the
+    optimizer is told their mean, and rl.episodes / the reward curve count every episode."""
+    import torch_sfa.rl as rl
+    from torch_sfa.optim.base import SearchOptimizer
+
+    played, told = [], []
+    real_rollout, real_tell = rl.rollout, SearchOptimizer.tell
+
+    def spy_rollout(env, features, params, *args, **kwargs):
+        result = real_rollout(env, features, params, *args, **kwargs)
+        played.append((params.clone(), result.returns.clone()))
+        return result
+
+    def spy_tell(self, samples, fitness):
+        told.append((samples.clone(), fitness.clone()))
+        return real_tell(self, samples, fitness)
+
+    monkeypatch.setattr(rl, "rollout", spy_rollout)
+    monkeypatch.setattr(SearchOptimizer, "tell", spy_tell)
+    metrics = run(tiny("rl.episodes_per_sample=2", "rl.episodes=12"))  # popsize 3: 2 gens
+    assert metrics["episodes"] == 12 and len(metrics["reward_curve"]) == 12
+    assert len(played) == len(told) == 2
+    for (params, returns), (samples, fitness) in zip(played, told, strict=True):
+        runs, popsize, _ = samples.shape
+        assert params.shape[1] == 2 * popsize
+        torch.testing.assert_close(params[:, 0::2], samples)
+        torch.testing.assert_close(params[:, 1::2], samples)
+        mean = returns.to(fitness.dtype).view(runs, popsize, 2).mean(-1)
+        torch.testing.assert_close(fitness, mean)
+
+
+def test_episodes_per_sample_resumes_exactly(tiny):
+    extra = ("rl.episodes_per_sample=2", "rl.episodes=12")
+    full = run(tiny(*extra, name="full"))
+    stopped = run(tiny(*extra, "rl.stop_after_episodes=6", name="part"))
+    assert stopped["interrupted"] and stopped["episodes_done"] == 6
+    resumed = run(tiny(*extra, "resume=true", name="part"))
+    for key in SAME:
+        assert resumed[key] == full[key], key

@@ -126,7 +126,8 @@ def check_compatible(ckpt: Mapping, config: Mapping, path: Path) -> None:
         old, new = flatten(ckpt["config"]), flatten(config)
         shown = ", ".join(f"{k} (checkpoint {old.get(k)!r}, now {new.get(k)!r})" for k in diff[:5])
         raise ConfigError("resume", str(path), f"was written with a different config: {shown}")
-    done = int(ckpt["rl"]["generation"]) * int(config["rl"]["popsize"])
+    per_generation = int(config["rl"]["popsize"]) * int(config["rl"].get("episodes_per_sample", 1))
+    done = int(ckpt["rl"]["generation"]) * per_generation
     if done > int(config["rl"]["episodes"]):
         raise ConfigError(
             "rl.episodes", config["rl"]["episodes"], f"is below the {done} episodes already done"

@@ -1,8 +1,12 @@
 """The RL phase: rl.runs independent policy searches on the policy features.
 
-Each generation is one batched rollout of ``rl.runs x rl.popsize`` environments: the
-optimizer asks ``popsize`` parameter vectors per search, every environment plays one
-episode with the LinearPolicy of its vector, and the episode returns are told back.  A
+Each generation is one batched rollout of ``rl.runs x rl.popsize x rl.episodes_per_sample``
+environments: the optimizer asks ``popsize`` parameter vectors per search, each vector plays
+``episodes_per_sample`` episodes (different starts, side by side in the batch) with its
+LinearPolicy, and the mean return of its episodes is told back as its fitness.  Averaging
+cuts the fitness noise of one episode at almost no wall-clock cost, because a generation's
+time is dominated by its per-step overhead, not by the batch size.  ``rl.episodes`` and the
+reward curve count every episode played.  A
 generation's environment seed and feature noise are derived from ``seed`` and the generation
 number, so a run continued from a checkpoint draws exactly what an uninterrupted one draws.
 """
@@ -33,7 +37,7 @@ class RlHistory:
     """Everything the RL phase has done so far; saved in the checkpoint."""
 
     generation: int = 0
-    returns: list[Tensor] = field(default_factory=list)  # per generation: (R, P) float
+    returns: list[Tensor] = field(default_factory=list)  # per generation: (R, P * E) float
     stats: list[dict[str, float]] = field(default_factory=list)  # optimizer.stats() per gen
     steps: list[int] = field(default_factory=list)  # env steps per generation
     rollout_seconds: list[float] = field(default_factory=list)
@@ -94,15 +98,24 @@ class RlPhase:
         self.features = features.eval()
         self.device = device
         self.runs, self.popsize = int(cfg.rl.runs), int(cfg.rl.popsize)
-        self.generations = int(cfg.rl.episodes) // self.popsize
+        self.episodes_per_sample = int(cfg.rl.get("episodes_per_sample", 1))
+        self.generations = int(cfg.rl.episodes) // self.episodes_per_generation
         self.policy = LinearPolicy(features.out_features, bias=bool(cfg.rl.bias))
         center = torch.zeros(self.runs, self.policy.num_params, device=device)
         self.optimizer = make_optimizer(cfg.optimizer, center, seed=derive_seed(cfg.seed, "opt"))
         self.env = make_env(
-            cfg.task, self.runs * self.popsize, device, derive_seed(cfg.seed, "rl-env")
+            cfg.task,
+            self.runs * self.episodes_per_generation,
+            device,
+            derive_seed(cfg.seed, "rl-env"),
         )
         self.max_steps = int(cfg.rl.max_steps or cfg.task.get("max_steps") or self._env_steps())
         self.history = RlHistory()
+
+    @property
+    def episodes_per_generation(self) -> int:
+        """Episodes each search plays per generation: popsize x episodes_per_sample."""
+        return self.popsize * self.episodes_per_sample
 
     def _env_steps(self) -> int:
         params = getattr(self.env, "params", None)
@@ -126,7 +139,7 @@ class RlPhase:
         }
 
     def step(self) -> Tensor:
-        """Play one generation; return its returns (R, P)."""
+        """Play one generation; return its episode returns (R, P * episodes_per_sample)."""
         from torch_sfa.rl import rollout
 
         g = self.history.generation
@@ -135,12 +148,14 @@ class RlPhase:
             gen.manual_seed(derive_seed(self.cfg.seed, "rl-noise", g))
             self.features.generator = gen
         samples = self.optimizer.ask(popsize=self.popsize)
+        # each sample's episodes sit next to each other: (R, P * E, n)
+        played = samples.repeat_interleave(self.episodes_per_sample, dim=-2)
         t0 = time.perf_counter()
         with torch.no_grad():
             result = rollout(
                 self.env,
                 self.features,
-                samples,
+                played,
                 self.max_steps,
                 policy=self.policy,
                 source=self.cfg.features.source,
@@ -148,7 +163,8 @@ class RlPhase:
             )
         seconds = time.perf_counter() - t0
         returns = result.returns.detach().to(samples.dtype)
-        self.optimizer.tell(samples, returns)
+        fitness = returns.view(self.runs, self.popsize, self.episodes_per_sample).mean(-1)
+        self.optimizer.tell(samples, fitness)
         h = self.history
         h.returns.append(returns.cpu())
         h.stats.append(_stats(self.optimizer))
@@ -171,8 +187,8 @@ class RlPhase:
         cfg = self.cfg
         h = self.history
         bar = tqdm(
-            total=self.generations * self.popsize,
-            initial=h.generation * self.popsize,
+            total=self.generations * self.episodes_per_generation,
+            initial=h.generation * self.episodes_per_generation,
             desc="rl",
             unit="episode",
             disable=not cfg.logging.progress,
@@ -185,10 +201,9 @@ class RlPhase:
                     returns = self.step()
                 h.seconds += time.perf_counter() - t0
                 on_generation(h, returns)
-                bar.update(self.popsize)
-                recent = h.episode_returns()[:, -max(1, self.popsize) :]
-                bar.set_postfix(reward=f"{float(recent.mean()):.2f}")
-                done = h.generation * self.popsize
+                bar.update(self.episodes_per_generation)
+                bar.set_postfix(reward=f"{float(returns.mean()):.2f}")
+                done = h.generation * self.episodes_per_generation
                 if stop_after_episodes is not None and done >= stop_after_episodes:
                     if h.generation < self.generations:
                         save()

@@ -33,7 +33,8 @@ log = logging.getLogger(__name__)
 
 def _hparams(cfg: DictConfig) -> dict[str, Any]:
     """The values a sweep compares: the main knobs plus every key set on the command line."""
-    keys = ["seed", "features.k", "rl.runs", "rl.episodes", "rl.popsize", "task.time_frame"]
+    keys = ["seed", "features.k", "rl.runs", "rl.episodes", "rl.popsize", "rl.episodes_per_sample"]
+    keys += ["task.time_frame"]
     keys += ["task.image_size", "task.paddle_speed"] if cfg.task.name == "pong" else []
     keys += ["task.width", "task.height"] if cfg.task.name == "cartpole" else []
     out: dict[str, Any] = {
@@ -50,12 +51,16 @@ def _hparams(cfg: DictConfig) -> dict[str, Any]:
     return out
 
 
-def _log_history(writer: Any, history: RlHistory, popsize: int) -> None:
+def _log_history(writer: Any, history: RlHistory, per_generation: int) -> None:
     """Re-log the generations of a resumed run, so its TensorBoard run is complete."""
     for g, returns in enumerate(history.returns):
         secs = history.rollout_seconds[g]
         tb.log_generation(
-            writer, g * popsize, returns, history.stats[g], history.steps[g] / max(secs, 1e-9)
+            writer,
+            g * per_generation,
+            returns,
+            history.stats[g],
+            history.steps[g] / max(secs, 1e-9),
         )
 
 
@@ -111,7 +116,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         if ckpt is not None:
             rl.load_state_dict(ckpt["rl"])
             checkpoint.restore_rng(ckpt["rng"])
-            _log_history(writer, rl.history, rl.popsize)
+            _log_history(writer, rl.history, rl.episodes_per_generation)
 
         def save() -> None:
             checkpoint.save(
@@ -129,13 +134,17 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             g = history.generation - 1
             secs = max(history.rollout_seconds[g], 1e-9)
             tb.log_generation(
-                writer, g * rl.popsize, returns, history.stats[g], history.steps[g] / secs
+                writer,
+                g * rl.episodes_per_generation,
+                returns,
+                history.stats[g],
+                history.steps[g] / secs,
             )
 
         save()  # after the SFA phase: a resumed run never refits
         finished = rl.run(on_generation, save, cfg.rl.stop_after_episodes)
         if not finished:
-            done = rl.history.generation * rl.popsize
+            done = rl.history.generation * rl.episodes_per_generation
             tqdm.write(f"stopped after {done} episodes; continue with resume=true ({out})")
             return {"interrupted": True, "episodes_done": done, "checkpoint": str(out)}
 
