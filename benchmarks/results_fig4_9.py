@@ -71,6 +71,15 @@ def _log_start(job: Path) -> float | None:
     return None
 
 
+def _method(features: dict, metrics: dict) -> str:
+    """The features' name, with k where it is not the default 8 of the fitted stacks."""
+    name = str(features.get("name", "?"))
+    k = metrics.get("k")
+    if features.get("stack") is not None and k is not None and k != 8:
+        name += f" k={k}"
+    return name
+
+
 def read_job(job: Path) -> dict | None:
     metrics_path = job / "metrics.json"
     if not metrics_path.is_file():
@@ -91,7 +100,10 @@ def read_job(job: Path) -> dict | None:
     opt = cfg.get("optimizer", {})
     opt_str = str(opt.get("_target_", "?")).rsplit(".", 1)[-1]
     opt_str += "".join(f" {k} {opt[k]}" for k in ("std", "inflation", "min_std") if k in opt)
-    opt_str += f", pop {cfg.get('rl', {}).get('popsize')}"
+    rl = cfg.get("rl", {})
+    opt_str += f", pop {rl.get('popsize')}"
+    if int(rl.get("episodes_per_sample") or 1) > 1:
+        opt_str += f" x {rl['episodes_per_sample']} episodes"
     start = _log_start(job)
     wall = metrics_path.stat().st_mtime - start if start is not None else float("nan")
     runs = m.get("run_last500_reward")
@@ -103,13 +115,16 @@ def read_job(job: Path) -> dict | None:
         last500 = sum(tail) / len(tail) if tail else float("nan")
     return {
         "job": job,
-        "method": cfg.get("features", {}).get("name", "?"),
+        "method": _method(cfg.get("features", {}), m),
         "task": task_str,
         "overrides": overrides,
         "optimizer": opt_str,
         "m": m,
         "last500": last500,
-        "near_optimal": None if runs is None else (sum(v >= 9.5 for v in runs), len(runs)),
+        # near-optimal play is a Pong notion (10 bounces); cart-pole returns are <= 0
+        "near_optimal": None
+        if runs is None or task.get("name") != "pong"
+        else (sum(v >= 9.5 for v in runs), len(runs)),
         "wall": wall,
     }
 
@@ -121,7 +136,8 @@ def read_sweep(path: Path) -> list[dict]:
     jobs = [j for j in jobs if j is not None]
 
     def key(j: dict) -> tuple:
-        method = ORDER.index(j["method"]) if j["method"] in ORDER else len(ORDER)
+        base = j["method"].split(" ")[0]
+        method = ORDER.index(base) if base in ORDER else len(ORDER)
         return (j["task"], method, j["method"])
 
     return sorted(jobs, key=key)
@@ -183,7 +199,8 @@ def figure(jobs: list[dict], path: Path, window: int | None) -> Path | None:
         ax.set_title(f"{task}: mean of {'/'.join(map(str, runs))} runs, moving avg {w} episodes")
         ax.set_xlabel("episode")
         ax.set_ylabel("reward")
-        ax.set_ylim(bottom=0)
+        if all(min(j["m"]["reward_curve"]) >= 0 for j in panel):
+            ax.set_ylim(bottom=0)  # Pong; cart-pole returns are negative
         ax.grid(alpha=0.3)
         ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
