@@ -1,5 +1,5 @@
 # @package _global_
-# The Pong grid of thesis section 3.4.2: image size x paddle speed (8 jobs).
+# The Pong grid of thesis section 3.4.2: image size x Pong easy / hard (8 jobs).
 #   python train.py sweep=pong_grid            (add hydra/launcher=joblib for parallel jobs)
 defaults:
   - override /task: pong
@@ -7,5 +7,5 @@ hydra:
   mode: MULTIRUN
   sweeper:
     params:
+      task: pong,pong_hard
       task.image_size: 5,10,20,50
-      task.paddle_speed: 5,15

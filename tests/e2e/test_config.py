@@ -21,7 +21,7 @@ def options(group: str) -> list[str]:
 
 
 def test_groups_have_the_documented_options():
-    assert options("task") == ["cartpole", "pong"]
+    assert options("task") == ["cartpole", "pong", "pong_hard"]
     assert set(options("features")) >= {
         "sfa",
         "pca",
@@ -42,8 +42,10 @@ def test_groups_have_the_documented_options():
 def test_every_option_composes_and_validates(group, option):
     cfg = compose_cfg([f"{group}={option}"])
     OmegaConf.resolve(cfg)
-    if group in ("task", "features"):
+    if group == "features" or option in ("pong", "cartpole"):
         assert cfg[group].name == option
+    elif group == "task":  # a preset of a task (pong_hard): the env it builds is the task's
+        assert option.startswith(cfg.task.name + "_")
     validate(cfg)
     if group == "sweep":
         hydra = compose_cfg([f"{group}={option}"], hydra=True).hydra
@@ -75,7 +77,15 @@ def test_thesis_preset_and_pong_grid():
     cfg = compose_cfg(["experiment=thesis"])
     assert (cfg.rl.runs, cfg.rl.episodes) == (100, 5000)
     grid = compose_cfg(["sweep=pong_grid"], hydra=True).hydra.sweeper.params
-    assert grid["task.image_size"] == "5,10,20,50" and grid["task.paddle_speed"] == "5,15"
+    assert grid["task.image_size"] == "5,10,20,50" and grid["task"] == "pong,pong_hard"
+
+
+def test_pong_hard_is_pong_with_the_slow_paddle_and_its_walk():
+    easy, hard = compose_cfg(["task=pong"]).task, compose_cfg(["task=pong_hard"]).task
+    assert (easy.paddle_speed, hard.paddle_speed) == (15.0, 5.0)
+    assert hard.name == "pong" and hard.image_size == easy.image_size
+    assert dict(hard.walk) == {"rate": 0.3, "noise": 0.3, "retarget_prob": 0.05}
+    assert dict(easy.walk) == {"rate": 1.0, "noise": 0.0, "retarget_prob": 0.2}
 
 
 def test_output_dirs_are_under_outputs():
