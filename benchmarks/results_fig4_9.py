@@ -99,7 +99,9 @@ def read_job(job: Path) -> dict | None:
         task_str = str(task.get("name"))
     opt = cfg.get("optimizer", {})
     opt_str = str(opt.get("_target_", "?")).rsplit(".", 1)[-1]
-    opt_str += "".join(f" {k} {opt[k]}" for k in ("std", "inflation", "min_std") if k in opt)
+    opt_str += "".join(
+        f" {k} {opt[k]}" for k in ("std", "inflation", "min_std") if opt.get(k) is not None
+    )
     rl = cfg.get("rl", {})
     opt_str += f", pop {rl.get('popsize')}"
     if int(rl.get("episodes_per_sample") or 1) > 1:

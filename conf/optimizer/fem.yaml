@@ -11,3 +11,6 @@
 _target_: torch_sfa.optim.FEM
 std: 0.5
 inflation: 1.2
+# min_std: lower bound on the RMS std of the search distribution (null: none).  It keeps a
+# 17-parameter search on slow features from collapsing early (experiment=near_optimal).
+min_std: null

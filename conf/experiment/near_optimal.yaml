@@ -1,0 +1,15 @@
+# @package _global_
+# Near-optimal Pong play on slow features (docs/results.md, "Beyond the thesis"): 16 slow
+# features, each sampled policy judged on the mean of 8 episodes, and an RMS-std floor so
+# the 17-parameter search does not collapse early.  20 runs x 40000 episodes (500
+# generations of 10 x 8 episodes; about as long on the clock as 5000 one-episode samples).
+#   python train.py task=pong experiment=near_optimal
+features:
+  k: 16
+optimizer:
+  min_std: 0.05
+rl:
+  runs: 20
+  episodes: 40000
+  episodes_per_sample: 8
+  checkpoint_every: 20
