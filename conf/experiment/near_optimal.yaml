@@ -1,8 +1,10 @@
 # @package _global_
 # Near-optimal Pong play on slow features (docs/results.md, "Beyond the thesis"): 16 slow
 # features, each sampled policy judged on the mean of 8 episodes, and an RMS-std floor so
-# the 17-parameter search does not collapse early.  20 runs x 40000 episodes (500
-# generations of 10 x 8 episodes; about as long on the clock as 5000 one-episode samples).
+# the 17-parameter search does not collapse early.  20 runs x 40000 episodes: 500
+# generations of 10 samples x 8 episodes, played side by side in one batch of 1600 envs.
+# On Pong easy 10x10 it gave a last-500 mean of 9.794 (19 of 20 runs >= 9.5) in 26 minutes
+# on the shared 2-core CPU, 2x the time of 20 x 5000 one-episode samples.
 #   python train.py task=pong experiment=near_optimal
 features:
   k: 16
