@@ -158,3 +158,12 @@ def test_run_fails_before_any_work(tmp_path, extra, key):
     assert str(err.value).startswith(key + "="), str(err.value)
     assert time.perf_counter() - t0 < 5
     assert not (tmp_path / "job" / "checkpoint.pt").exists()
+
+
+def test_near_optimal_preset_is_the_documented_recipe():
+    """docs/results.md's near-optimal run: k 16, 8 episodes per sample, min_std 0.05."""
+    cfg = compose_cfg(["task=pong", "experiment=near_optimal"])
+    assert cfg.features.k == 16 and cfg.optimizer.min_std == 0.05
+    assert (cfg.rl.runs, cfg.rl.episodes, cfg.rl.episodes_per_sample) == (20, 40000, 8)
+    assert cfg.rl.popsize == 10 and cfg.task.paddle_speed == 15.0
+    validate(cfg)
