@@ -4,11 +4,14 @@ Each generation is one batched rollout of ``rl.runs x rl.popsize x rl.episodes_p
 environments: the optimizer asks ``popsize`` parameter vectors per search, each vector plays
 ``episodes_per_sample`` episodes (different starts, side by side in the batch) with its
 LinearPolicy, and the mean return of its episodes is told back as its fitness.  Averaging
-cuts the fitness noise of one episode at almost no wall-clock cost, because a generation's
-time is dominated by its per-step overhead, not by the batch size.  ``rl.episodes`` and the
-reward curve count every episode played.  A
-generation's environment seed and feature noise are derived from ``seed`` and the generation
-number, so a run continued from a checkpoint draws exactly what an uninterrupted one draws.
+cuts the noise of a one-episode fitness for much less than the cost of as many extra
+generations: a generation's time goes mostly to per-step overhead, not to the batch size
+(8 episodes per sample took 2x the wall time of 1 on Pong 10x10, docs/results.md).
+``rl.episodes`` and the reward curve count every episode played.
+
+A generation's environment seed and feature noise are derived from ``seed`` and the
+generation number, so a run continued from a checkpoint draws exactly what an
+uninterrupted one draws.
 """
 
 from __future__ import annotations
