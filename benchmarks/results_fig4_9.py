@@ -196,7 +196,9 @@ def figure(jobs: list[dict], path: Path, window: int | None) -> Path | None:
             curve = j["m"]["reward_curve"]
             w = window or max(1, len(curve) // 50)
             label = j["method"] + (f" ({j['optimizer']})" if methods.count(j["method"]) > 1 else "")
-            ax.plot(range(1, len(curve) + 1), smooth(curve, w), lw=1.6, label=label)
+            base = j["method"].split(" ")[0]  # one colour per method in every panel
+            color = f"C{ORDER.index(base)}" if base in ORDER and len(set(methods)) > 1 else None
+            ax.plot(range(1, len(curve) + 1), smooth(curve, w), lw=1.6, label=label, color=color)
         runs = sorted({j["m"]["runs"] for j in panel})
         ax.set_title(f"{task}: mean of {'/'.join(map(str, runs))} runs, moving avg {w} episodes")
         ax.set_xlabel("episode")
