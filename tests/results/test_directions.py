@@ -94,3 +94,26 @@ def test_figure_4_9_fem_learns_pong_on_the_driving_force():
         curve.append(float(result.returns.mean()))
     first, last = sum(curve[:5]) / 5, sum(curve[-5:]) / 5
     assert last > first + 1.0, curve
+
+
+def test_figure_4_15_fem_learns_cartpole_on_the_driving_force():
+    """Cart-pole RL on the standardized driving force: the return rises within 200 episodes
+    (docs/results.md, section 5; episodes capped at 200 steps to keep the test short)."""
+    data = collect(CartPole(8, width=30, height=6, seed=0), 300, seed=0)
+    df = data.driving_force.reshape(-1, 4)
+    mean, std = df.mean(0), df.std(0).clamp_min(1e-6)
+
+    def features(x):
+        return (x - mean) / std
+
+    runs, popsize, generations = 8, 10, 20
+    fem = FEM(torch.zeros(runs, 5), std=0.5, seed=0, inflation=1.2)
+    curve = []
+    for g in range(generations):
+        params = fem.ask(popsize)
+        env = CartPole(runs * popsize, width=30, height=6, max_steps=200, seed=g)
+        result = rollout(env, features, params, 200, source="driving_force", seed=g)
+        fem.tell(params, result.returns.float())
+        curve.append(float(result.returns.mean()))
+    first, last = sum(curve[:3]) / 3, sum(curve[-3:]) / 3
+    assert last > first + 50.0, curve
