@@ -74,24 +74,37 @@ def test_section_4_2_cartpole_driving_force_is_faster_than_the_slowest_features(
     assert float(eta_y[0]) < float(eta_df.min())
 
 
-def test_figure_4_9_fem_learns_pong_on_the_driving_force():
-    """RL on the (standardized) driving force: the mean reward rises within 300 episodes."""
-    data = _pong_data(10, 8, 300, seed=0)
-    df = data.driving_force.reshape(-1, 5)
+def _fem_on_driving_force(data, make_env, generations: int, max_steps: int) -> list[float]:
+    """FEM (std 0.5, inflation 1.2; 8 runs x popsize 10) on the driving force standardized
+    on ``data``; ``make_env(num_envs, seed)`` builds each generation's environments.
+    Returns the mean return per generation."""
+    width = data.driving_force.shape[-1]
+    df = data.driving_force.reshape(-1, width)
     mean, std = df.mean(0), df.std(0).clamp_min(1e-6)
 
     def features(x):
         return (x - mean) / std
 
-    runs, popsize, generations = 8, 10, 30
-    fem = FEM(torch.zeros(runs, 6), std=0.5, seed=0, inflation=1.2)
+    runs, popsize = 8, 10
+    fem = FEM(torch.zeros(runs, width + 1), std=0.5, seed=0, inflation=1.2)
     curve = []
     for g in range(generations):
         params = fem.ask(popsize)
-        env = Pong(runs * popsize, image_size=5, seed=g)
-        result = rollout(env, features, params, 1000, source="driving_force", seed=g)
+        env = make_env(runs * popsize, g)
+        result = rollout(env, features, params, max_steps, source="driving_force", seed=g)
         fem.tell(params, result.returns.float())
         curve.append(float(result.returns.mean()))
+    return curve
+
+
+def test_figure_4_9_fem_learns_pong_on_the_driving_force():
+    """RL on the (standardized) driving force: the mean reward rises within 300 episodes."""
+    curve = _fem_on_driving_force(
+        _pong_data(10, 8, 300, seed=0),
+        lambda n, seed: Pong(n, image_size=5, seed=seed),
+        generations=30,
+        max_steps=1000,
+    )
     first, last = sum(curve[:5]) / 5, sum(curve[-5:]) / 5
     assert last > first + 1.0, curve
 
@@ -99,21 +112,11 @@ def test_figure_4_9_fem_learns_pong_on_the_driving_force():
 def test_figure_4_15_fem_learns_cartpole_on_the_driving_force():
     """Cart-pole RL on the standardized driving force: the return rises within 200 episodes
     (docs/results.md, section 5; episodes capped at 200 steps to keep the test short)."""
-    data = collect(CartPole(8, width=30, height=6, seed=0), 300, seed=0)
-    df = data.driving_force.reshape(-1, 4)
-    mean, std = df.mean(0), df.std(0).clamp_min(1e-6)
-
-    def features(x):
-        return (x - mean) / std
-
-    runs, popsize, generations = 8, 10, 20
-    fem = FEM(torch.zeros(runs, 5), std=0.5, seed=0, inflation=1.2)
-    curve = []
-    for g in range(generations):
-        params = fem.ask(popsize)
-        env = CartPole(runs * popsize, width=30, height=6, max_steps=200, seed=g)
-        result = rollout(env, features, params, 200, source="driving_force", seed=g)
-        fem.tell(params, result.returns.float())
-        curve.append(float(result.returns.mean()))
+    curve = _fem_on_driving_force(
+        collect(CartPole(8, width=30, height=6, seed=0), 300, seed=0),
+        lambda n, seed: CartPole(n, width=30, height=6, max_steps=200, seed=seed),
+        generations=20,
+        max_steps=200,
+    )
     first, last = sum(curve[:3]) / 3, sum(curve[-3:]) / 3
     assert last > first + 50.0, curve
