@@ -186,13 +186,19 @@ def _check_features(cfg: DictConfig) -> None:
             )
 
 
+def episodes_per_generation(rl: Mapping) -> int:
+    """Episodes each search plays per generation: ``rl.popsize x rl.episodes_per_sample``
+    (``rl.episodes`` must be a multiple of it)."""
+    return int(rl["popsize"]) * int(rl.get("episodes_per_sample", 1))
+
+
 def _check_rl(cfg: DictConfig) -> None:
     for key in ("runs", "episodes", "popsize", "episodes_per_sample", "checkpoint_every"):
         _int_at_least(cfg, f"rl.{key}", 1)
     _int_at_least(cfg, "rl.max_steps", 1, optional=True)
     _int_at_least(cfg, "rl.stop_after_episodes", 1, optional=True)
     _bool(cfg, "rl.bias")
-    per_generation = cfg.rl.popsize * cfg.rl.episodes_per_sample
+    per_generation = episodes_per_generation(cfg.rl)
     if cfg.rl.episodes % per_generation:
         raise ConfigError(
             "rl.episodes",

@@ -22,7 +22,7 @@ from typing import Any
 
 import torch
 
-from torch_sfa.config_checks import ConfigError, flatten
+from torch_sfa.config_checks import ConfigError, episodes_per_generation, flatten
 
 FILENAME = "checkpoint.pt"
 VERSION = 1
@@ -126,8 +126,7 @@ def check_compatible(ckpt: Mapping, config: Mapping, path: Path) -> None:
         old, new = flatten(ckpt["config"]), flatten(config)
         shown = ", ".join(f"{k} (checkpoint {old.get(k)!r}, now {new.get(k)!r})" for k in diff[:5])
         raise ConfigError("resume", str(path), f"was written with a different config: {shown}")
-    per_generation = int(config["rl"]["popsize"]) * int(config["rl"].get("episodes_per_sample", 1))
-    done = int(ckpt["rl"]["generation"]) * per_generation
+    done = int(ckpt["rl"]["generation"]) * episodes_per_generation(config["rl"])
     if done > int(config["rl"]["episodes"]):
         raise ConfigError(
             "rl.episodes", config["rl"]["episodes"], f"is below the {done} episodes already done"

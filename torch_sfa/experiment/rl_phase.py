@@ -26,6 +26,7 @@ from omegaconf import DictConfig
 from torch import Tensor
 from tqdm.auto import tqdm
 
+from torch_sfa.config_checks import episodes_per_generation
 from torch_sfa.pipeline import (
     PolicyFeatures,
     derive_seed,
@@ -102,6 +103,8 @@ class RlPhase:
         self.device = device
         self.runs, self.popsize = int(cfg.rl.runs), int(cfg.rl.popsize)
         self.episodes_per_sample = int(cfg.rl.get("episodes_per_sample", 1))
+        #: episodes each search plays per generation (popsize x episodes_per_sample)
+        self.episodes_per_generation = episodes_per_generation(cfg.rl)
         self.generations = int(cfg.rl.episodes) // self.episodes_per_generation
         self.policy = LinearPolicy(features.out_features, bias=bool(cfg.rl.bias))
         center = torch.zeros(self.runs, self.policy.num_params, device=device)
@@ -114,11 +117,6 @@ class RlPhase:
         )
         self.max_steps = int(cfg.rl.max_steps or cfg.task.get("max_steps") or self._env_steps())
         self.history = RlHistory()
-
-    @property
-    def episodes_per_generation(self) -> int:
-        """Episodes each search plays per generation: popsize x episodes_per_sample."""
-        return self.popsize * self.episodes_per_sample
 
     def _env_steps(self) -> int:
         params = getattr(self.env, "params", None)
