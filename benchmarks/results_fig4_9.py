@@ -117,6 +117,7 @@ def read_job(job: Path) -> dict | None:
         last500 = sum(tail) / len(tail) if tail else float("nan")
     return {
         "job": job,
+        "features": str(cfg.get("features", {}).get("name", "?")),
         "method": _method(cfg.get("features", {}), m),
         "task": task_str,
         "overrides": overrides,
@@ -138,7 +139,7 @@ def read_sweep(path: Path) -> list[dict]:
     jobs = [j for j in jobs if j is not None]
 
     def key(j: dict) -> tuple:
-        base = j["method"].split(" ")[0]
+        base = j["features"]
         method = ORDER.index(base) if base in ORDER else len(ORDER)
         return (j["task"], method, j["method"])
 
@@ -196,7 +197,7 @@ def figure(jobs: list[dict], path: Path, window: int | None) -> Path | None:
             curve = j["m"]["reward_curve"]
             w = window or max(1, len(curve) // 50)
             label = j["method"] + (f" ({j['optimizer']})" if methods.count(j["method"]) > 1 else "")
-            base = j["method"].split(" ")[0]  # one colour per method in every panel
+            base = j["features"]  # one colour per method in every panel
             color = f"C{ORDER.index(base)}" if base in ORDER and len(set(methods)) > 1 else None
             ax.plot(range(1, len(curve) + 1), smooth(curve, w), lw=1.6, label=label, color=color)
         runs = sorted({j["m"]["runs"] for j in panel})
