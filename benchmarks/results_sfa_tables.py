@@ -32,7 +32,7 @@ from torch import Tensor
 
 from torch_sfa import SFA, Noise, fit, slowness
 from torch_sfa.analysis import best_correlations
-from torch_sfa.envs import CartPole, Pong, RandomWalk, collect
+from torch_sfa.envs import AimedWalk, CartPole, Pong, RandomWalk, collect
 from torch_sfa.stacks import sfa_stack
 
 #: thesis tables: {time_frame: {component: {size: value}}}, and the "Slow Feature Nr" column
@@ -111,6 +111,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--rw-rate", type=float, default=1.0, help="RandomWalk rate")
     p.add_argument("--rw-noise", type=float, default=0.0, help="RandomWalk noise")
     p.add_argument("--rw-retarget", type=float, default=0.2, help="RandomWalk retarget_prob")
+    p.add_argument(
+        "--aim-prob",
+        type=float,
+        default=None,
+        help="AimedWalk aim_prob: share of approaches the paddle aims at (pong default 0.2; "
+        "0 = the plain RandomWalk; cart-pole: must be 0)",
+    )
+    p.add_argument("--aim-spread", type=float, default=10.0, help="AimedWalk aim_spread (units)")
     p.add_argument("--layers", type=int, default=5)
     p.add_argument("--out-features", type=int, default=32)
     p.add_argument(
@@ -121,7 +129,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--out", default="docs/figures", help="folder for the PNGs ('' for none)")
-    return p.parse_args(argv)
+    args = p.parse_args(argv)
+    if args.aim_prob is None:
+        args.aim_prob = 0.2 if args.task == "pong" else 0.0
+    if args.aim_prob and args.task != "pong":
+        p.error("--aim-prob: only Pong has a ball to aim at; use 0 for cart-pole")
+    return args
 
 
 def parse_sizes(task: str, text: str | None) -> list:
@@ -156,6 +169,8 @@ def random_walk_data(args: argparse.Namespace, size, seed: int, steps: int):
     walk = RandomWalk(
         rate=args.rw_rate, noise=args.rw_noise, retarget_prob=args.rw_retarget, seed=seed + 1
     )
+    if args.aim_prob:
+        walk = AimedWalk(walk, aim_prob=args.aim_prob, aim_spread=args.aim_spread, seed=seed + 2)
     got = collect(env, steps, walk, seed=seed)
     return env, got.frames.float(), got.driving_force.float(), got.episode_starts
 
@@ -370,7 +385,8 @@ def main(argv: list[str] | None = None) -> None:
         f"steps={args.steps} test_steps={args.test_steps} seed={args.seed}\n"
         f"noise first={args.noise_first} ({args.noise_first_mode}) later={args.noise_later} "
         f"({args.noise_later_mode}); RandomWalk(rate={args.rw_rate}, noise={args.rw_noise}, "
-        f"retarget_prob={args.rw_retarget}); corr over "
+        f"retarget_prob={args.rw_retarget}); AimedWalk(aim_prob={args.aim_prob}, "
+        f"aim_spread={args.aim_spread}); corr over "
         f"{'all' if not args.corr_over else f'the slowest {args.corr_over}'} outputs"
     )
     results = []

@@ -129,7 +129,7 @@ def resolve_threads(value: Any, parallel_jobs: int | None) -> int:
     return value
 
 
-WALK_KEYS = ("rate", "noise", "retarget_prob")
+WALK_KEYS = ("rate", "noise", "retarget_prob", "aim_prob", "aim_spread")
 
 
 def _check_task(cfg: DictConfig) -> None:
@@ -149,7 +149,7 @@ def _check_task(cfg: DictConfig) -> None:
         for key in walk:
             if key not in WALK_KEYS:
                 raise ConfigError(
-                    f"task.walk.{key}", walk[key], f"is not a RandomWalk setting {WALK_KEYS}"
+                    f"task.walk.{key}", walk[key], f"is not a walk setting {WALK_KEYS}"
                 )
         rate, retarget = walk.get("rate"), walk.get("retarget_prob")
         if rate is not None and not (_is_number(rate) and 0 < rate <= 1):
@@ -157,6 +157,14 @@ def _check_task(cfg: DictConfig) -> None:
         if retarget is not None and not (_is_number(retarget) and 0 <= retarget <= 1):
             raise ConfigError("task.walk.retarget_prob", retarget, "must be a number in [0, 1]")
         _positive(cfg, "task.walk.noise", optional=True, zero=True)
+        aim = walk.get("aim_prob")
+        if aim is not None and not (_is_number(aim) and 0 <= aim <= 1):
+            raise ConfigError("task.walk.aim_prob", aim, "must be a number in [0, 1]")
+        if aim and cfg.task.name != "pong":
+            raise ConfigError(
+                "task.walk.aim_prob", aim, "must be 0 or null: only Pong has a ball to aim at"
+            )
+        _positive(cfg, "task.walk.aim_spread", optional=True, zero=True)
 
 
 def _check_features(cfg: DictConfig) -> None:

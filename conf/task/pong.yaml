@@ -12,3 +12,5 @@ walk:                # the SFA phase's random walk (torch_sfa.envs.RandomWalk se
   rate: 1.0          # the paddle runs at a random constant speed, re-drawn with
   noise: 0.0         # probability 0.2 per step: slow ball and paddle features separate
   retarget_prob: 0.2 # cleanly at every image size (docs/results.md, table 4.1)
+  aim_prob: 0.2      # torch_sfa.envs.AimedWalk: on 20% of the approaches the paddle goes to
+  aim_spread: 10.0   # the ball (+-10 units), so rallies fill the right half of the court

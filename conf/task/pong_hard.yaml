@@ -12,3 +12,4 @@ walk:
   rate: 0.3
   noise: 0.3
   retarget_prob: 0.05
+  aim_prob: 0.0      # measured without aiming (docs/results.md, Pong hard)

@@ -84,8 +84,20 @@ def test_pong_hard_is_pong_with_the_slow_paddle_and_its_walk():
     easy, hard = compose_cfg(["task=pong"]).task, compose_cfg(["task=pong_hard"]).task
     assert (easy.paddle_speed, hard.paddle_speed) == (15.0, 5.0)
     assert hard.name == "pong" and hard.image_size == easy.image_size
-    assert dict(hard.walk) == {"rate": 0.3, "noise": 0.3, "retarget_prob": 0.05}
-    assert dict(easy.walk) == {"rate": 1.0, "noise": 0.0, "retarget_prob": 0.2}
+    assert dict(hard.walk) == {
+        "rate": 0.3,
+        "noise": 0.3,
+        "retarget_prob": 0.05,
+        "aim_prob": 0.0,
+        "aim_spread": 10.0,
+    }
+    assert dict(easy.walk) == {
+        "rate": 1.0,
+        "noise": 0.0,
+        "retarget_prob": 0.2,
+        "aim_prob": 0.2,
+        "aim_spread": 10.0,
+    }
 
 
 def test_output_dirs_are_under_outputs():
@@ -114,6 +126,9 @@ def test_output_dirs_are_under_outputs():
         ("task.walk.retarget_prob=2", "task.walk.retarget_prob"),
         ("task.walk.noise=-1", "task.walk.noise"),
         ("+task.walk.speed=1", "task.walk.speed"),
+        ("task.walk.aim_prob=1.5", "task.walk.aim_prob"),
+        ("task.walk.aim_prob=often", "task.walk.aim_prob"),
+        ("task.walk.aim_spread=-1", "task.walk.aim_spread"),
     ],
 )
 def test_wrong_value_names_the_key(override, key):
@@ -126,6 +141,12 @@ def test_wrong_value_names_the_key(override, key):
 def test_cartpole_size_checked():
     with pytest.raises(ConfigError, match=r"^task\.width="):
         validate(compose_cfg(["task=cartpole", "task.width=0"]))
+
+
+def test_cartpole_cannot_aim():
+    with pytest.raises(ConfigError, match=r"^task\.walk\.aim_prob=0\.5.*only Pong"):
+        validate(compose_cfg(["task=cartpole", "+task.walk.aim_prob=0.5"]))
+    validate(compose_cfg(["task=cartpole", "+task.walk.aim_prob=0"]))  # 0: the plain walk
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="CUDA is present here")

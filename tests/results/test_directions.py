@@ -9,13 +9,12 @@ from torch_sfa.envs import CartPole, Pong, RandomWalk, collect
 from torch_sfa.optim import FEM
 from torch_sfa.rl import rollout
 
-PONG_WALK = {"rate": 1.0, "noise": 0.0, "retarget_prob": 0.2}  # conf/task/pong.yaml
+from .walks import pong_walk
 
 
-def _pong_data(size: int, envs: int, steps: int, seed: int):
-    return collect(
-        Pong(envs, image_size=size, seed=seed), steps, RandomWalk(**PONG_WALK, seed=seed)
-    )
+def _pong_data(size: int, envs: int, steps: int, seed: int, walk=None):
+    walk = pong_walk(seed) if walk is None else walk
+    return collect(Pong(envs, image_size=size, seed=seed), steps, walk)
 
 
 @pytest.fixture(scope="module")
@@ -36,6 +35,22 @@ def test_table_4_1_sfa_finds_ball_y_and_paddle_at_10x10(pong10):
     assert ball_y > 0.8 and paddle > 0.8 and ball_x > 0.7
     # the direction is not in a single frame (the thesis: "do not make sense")
     assert dir_y < 0.5
+
+
+def test_table_4_1_returning_balls_lifts_ball_x(pong10):
+    """The aimed walk (rallies in the data) gives a more linear slowest ball-x feature than
+    the plain walk, which misses most balls (docs/results.md, section 1)."""
+    stack, _, test = pong10
+    plain_walk = {"rate": 1.0, "noise": 0.0, "retarget_prob": 0.2}
+    plain = _pong_data(10, 16, 600, seed=0, walk=RandomWalk(**plain_walk, seed=1))
+    plain_test = _pong_data(10, 16, 500, seed=1000, walk=RandomWalk(**plain_walk, seed=1001))
+    plain_stack = torch_sfa.fit(
+        torch_sfa.stacks.sfa_stack(seed=0), plain.frames, episode_starts=plain.episode_starts
+    )
+    _, c_aimed = torch_sfa.best_correlations(stack(test.frames), test.driving_force)
+    y_plain = plain_stack(plain_test.frames)
+    _, c_plain = torch_sfa.best_correlations(y_plain, plain_test.driving_force)
+    assert float(c_aimed.abs()[0]) > float(c_plain.abs()[0]) + 0.02, (c_aimed, c_plain)
 
 
 def test_sfa_beats_pca_on_the_ball(pong10):

@@ -6,6 +6,7 @@ state is a dataclass of ``(B,)`` tensors, physics and rendering are pure functio
 ``torch.Generator``. ``collect`` records the sequences the SFA phase fits on.
 """
 
+from .aimed_walk import AimedWalk
 from .base import VectorEnv
 from .cartpole import CartPole, CartPoleState
 from .collect import Collected, RandomWalk, collect
@@ -13,6 +14,7 @@ from .params import CartPoleParams, PongParams
 from .pong import Pong, PongState
 
 __all__ = [
+    "AimedWalk",
     "CartPole",
     "CartPoleParams",
     "CartPoleState",

@@ -19,6 +19,16 @@ from .base import VectorEnv
 Policy = Callable[[Tensor, VectorEnv], Tensor]
 
 
+def seeded_generator(seed: int | None, device: torch.device) -> torch.Generator:
+    """A generator on ``device``: seeded with ``seed``, or from fresh entropy if None."""
+    generator = torch.Generator(device=device)
+    if seed is None:
+        generator.seed()
+    else:
+        generator.manual_seed(seed)
+    return generator
+
+
 class RandomWalk:
     """Persistent random action: an Ornstein-Uhlenbeck process with random re-targets.
 
@@ -53,11 +63,7 @@ class RandomWalk:
 
     def reset(self, num_envs: int, device: torch.device, dtype: torch.dtype) -> None:
         """Start from action 0 with fresh uniform targets (reseeding if a seed was given)."""
-        self.generator = torch.Generator(device=device)
-        if self.seed is None:
-            self.generator.seed()
-        else:
-            self.generator.manual_seed(self.seed)
+        self.generator = seeded_generator(self.seed, device)
         self.action = torch.zeros(num_envs, device=device, dtype=dtype)
         self.target = self._uniform(num_envs, device, dtype)
 

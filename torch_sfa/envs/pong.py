@@ -82,7 +82,7 @@ def fold(u: Tensor, lo: float, hi: float) -> tuple[Tensor, Tensor]:
     """
     span = hi - lo
     m = torch.remainder(u - lo, 2.0 * span)
-    flipped = m >= span
+    flipped = m > span  # exactly at a wall: not yet reflected (as the x walls)
     return torch.where(flipped, lo + 2.0 * span - m, lo + m), flipped
 
 
@@ -118,6 +118,23 @@ def step_state(
     truncated = (steps >= p.max_steps) & ~terminated
     new = PongState(x, y, dir_x, dir_y, paddle_y, bounces, steps)
     return new, hit.to(state.ball_x.dtype), terminated, truncated
+
+
+def intercept_y(state: PongState, params: PongParams) -> Tensor:
+    """``(B,)``: the ball's y when its centre next reaches the paddle face, if no paddle moves.
+
+    A ball heading left gets there directly; one heading right first reflects on the
+    right wall. Top and bottom walls reflect on the way (``fold``), exactly as
+    ``step_state`` moves the ball, so a paddle centred here hits the ball.
+    """
+    p = params
+    vx = state.dir_x * p.ball_speed
+    vy = state.dir_y * p.ball_speed
+    to_face = state.ball_x - p.x_paddle
+    path_x = torch.where(vx < 0, to_face, 2.0 * (p.x_max - p.x_paddle) - to_face)
+    steps = path_x / vx.abs().clamp(min=1e-9)
+    y, _ = fold(state.ball_y + steps * vy, p.y_min, p.y_max)
+    return y
 
 
 def driving_force(state: PongState) -> Tensor:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -43,15 +44,31 @@ class Data:
     starts: Tensor  # (B, T) bool episode starts
 
 
+AIM_KEYS = ("aim_prob", "aim_spread")  # task.walk keys that go to AimedWalk, not RandomWalk
+
+
 def walk_kwargs(task: DictConfig) -> dict[str, float]:
-    """RandomWalk keyword arguments from ``task.walk`` (null values: the default)."""
+    """Walk keyword arguments from ``task.walk`` (null values: the default)."""
     walk = OmegaConf.to_container(task.walk, resolve=True) if task.get("walk") else {}
     return {k: float(v) for k, v in walk.items() if v is not None}
 
 
+def make_walk(task: DictConfig, seed: int) -> Callable[[Tensor, Any], Tensor]:
+    """The SFA phase's policy: ``RandomWalk``, wrapped in ``AimedWalk`` when
+    ``task.walk.aim_prob`` > 0 (Pong: return a share of the balls, docs/results.md)."""
+    from torch_sfa.envs import AimedWalk, RandomWalk
+
+    kwargs = walk_kwargs(task)
+    aim = {k: kwargs.pop(k) for k in AIM_KEYS if k in kwargs}
+    walk = RandomWalk(**kwargs, seed=seed + 1)
+    if not aim.get("aim_prob"):
+        return walk
+    return AimedWalk(walk, **aim, seed=seed + 2)
+
+
 def collect_data(cfg: DictConfig, device: torch.device, frames: int, tag: str) -> Data:
     """Random-walk data of ``frames`` frames in total from ``collect.envs`` environments."""
-    from torch_sfa.envs import RandomWalk, collect
+    from torch_sfa.envs import collect
 
     envs = int(cfg.collect.envs)
     steps = frames // envs
@@ -63,8 +80,7 @@ def collect_data(cfg: DictConfig, device: torch.device, frames: int, tag: str) -
         unit="frame",
         disable=not cfg.logging.progress,
     ) as bar:
-        # the task's random walk (task.walk: RandomWalk settings; absent = its defaults)
-        walk = RandomWalk(**walk_kwargs(cfg.task), seed=seed + 1)
+        walk = make_walk(cfg.task, seed)
 
         def policy(obs: Tensor, env: Any) -> Tensor:
             bar.update(envs)
