@@ -172,7 +172,21 @@ def random_walk_data(args: argparse.Namespace, size, seed: int, steps: int):
     if args.aim_prob:
         walk = AimedWalk(walk, aim_prob=args.aim_prob, aim_spread=args.aim_spread, seed=seed + 2)
     got = collect(env, steps, walk, seed=seed)
-    return env, got.frames.float(), got.driving_force.float(), got.episode_starts
+    frames, force = got.frames.float(), got.driving_force.float()
+    return env, frames, force, got.episode_starts, walk_stats(args, got)
+
+
+def walk_stats(args: argparse.Namespace, got) -> dict:
+    """What the walk fed SFA: episode length, and for Pong hits per episode, the share of
+    frames with the ball right of the centre and r(paddle, ball y)."""
+    episodes = max(1, int(got.episode_starts.sum()))
+    stats = {"ep_len": got.frames.shape[0] * got.frames.shape[1] / episodes}
+    if args.task == "pong":
+        force = got.driving_force.reshape(-1, got.driving_force.shape[-1]).double()
+        stats["hits"] = float(got.rewards.sum()) / episodes
+        stats["right"] = float((force[:, 0] > 50).double().mean())
+        stats["r_paddle_ball_y"] = float(torch.corrcoef(force[:, [1, 4]].T)[0, 1])
+    return stats
 
 
 def first_noise_std(args: argparse.Namespace, in_features: int) -> float:
@@ -211,8 +225,8 @@ def eta_columns(y: Tensor, starts: Tensor) -> tuple[Tensor, Tensor]:
 
 def run_size(args: argparse.Namespace, size) -> dict:
     t0 = time.perf_counter()
-    env, x, d, s = random_walk_data(args, size, args.seed, args.steps)
-    _, xt, dt, st = random_walk_data(args, size, args.seed + 1000, args.test_steps)
+    env, x, d, s, stats = random_walk_data(args, size, args.seed, args.steps)
+    _, xt, dt, st, _ = random_walk_data(args, size, args.seed + 1000, args.test_steps)
     t1 = time.perf_counter()
     stack = build_stack(args, x.shape[-1])
     fit(stack, x, episode_starts=s)
@@ -242,7 +256,7 @@ def run_size(args: argparse.Namespace, size) -> dict:
         "noise_first": first_noise_std(args, x.shape[-1]),
         "frames": x.shape[0] * x.shape[1],
         "test_frames": xt.shape[0] * xt.shape[1],
-        "ep_len": x.shape[0] * x.shape[1] / max(1, int(s.sum())),
+        "walk": stats,
         "t_collect": t1 - t0,
         "t_fit": t2 - t1,
         "t_total": t3 - t0,
@@ -310,7 +324,14 @@ def print_tables(args: argparse.Namespace, results: list[dict]) -> None:
         print(
             f"| {fmt_size(task, r['size'])} | {r['noise_first']:.4g} | {r['frames']} | "
             f"{r['test_frames']} | "
-            f"{r['ep_len']:.1f} | {r['t_collect']:.1f} | {r['t_fit']:.1f} | {r['t_total']:.1f} |"
+            f"{r['walk']['ep_len']:.1f} | {r['t_collect']:.1f} | {r['t_fit']:.1f} | "
+            f"{r['t_total']:.1f} |"
+        )
+    if task == "pong":
+        w = results[0]["walk"]  # the walk and the physics do not depend on the image size
+        print(
+            f"\ntraining walk: {w['hits']:.2f} hits per episode, ball right of the centre in "
+            f"{100 * w['right']:.1f}% of the frames, r(paddle, ball y) = {w['r_paddle_ball_y']:.3f}"
         )
 
 
