@@ -28,7 +28,7 @@ class AimedWalk:
     Each time a ball starts heading for the paddle (after a reset or after the back
     wall), an environment decides with probability ``aim_prob`` to aim this time and
     draws an offset uniform in ``[-aim_spread, aim_spread]`` units. While it aims and
-    the ball approaches, the action is the bang-bang move towards ``intercept_y +
+    the ball approaches, the action is the fastest move towards ``intercept_y +
     offset`` (``clamp(distance / paddle_speed, -1, 1)``); otherwise it is the random
     walk's action. An offset within half the paddle length (10 units by default)
     still hits whenever the paddle can get there in time. Holds its own generator.
