@@ -104,9 +104,8 @@ def step_state(
     ux = state.ball_x + vx
     right = ux > p.x_max
     cross = ux < p.x_paddle
-    # the instant the ball reaches the paddle face, and its y there
-    t_hit = (state.ball_x - p.x_paddle) / torch.where(cross, -vx, torch.ones_like(vx))
-    y_hit, _ = fold(state.ball_y + t_hit * vy, p.y_min, p.y_max)
+    # the ball's y at the instant it reaches the paddle face (read only where it crosses)
+    y_hit = intercept_y(state, p)
     hit = cross & ((y_hit - paddle_y).abs() <= p.paddle_length / 2 + p.ball_radius)
     x = torch.where(right, 2.0 * p.x_max - ux, ux)
     x = torch.where(hit, 2.0 * p.x_paddle - ux, x)
@@ -124,8 +123,8 @@ def intercept_y(state: PongState, params: PongParams) -> Tensor:
     """``(B,)``: the ball's y when its centre next reaches the paddle face, if no paddle moves.
 
     A ball heading left gets there directly; one heading right first reflects on the
-    right wall. Top and bottom walls reflect on the way (``fold``), exactly as
-    ``step_state`` moves the ball, so a paddle centred here hits the ball.
+    right wall. Top and bottom walls reflect on the way (``fold``). ``step_state`` decides
+    hits with it, so a paddle centred here hits the ball.
     """
     p = params
     vx = state.dir_x * p.ball_speed
