@@ -28,11 +28,13 @@ import time
 from pathlib import Path
 
 import torch
+from omegaconf import OmegaConf
 from torch import Tensor
 
 from torch_sfa import SFA, Noise, fit, slowness
 from torch_sfa.analysis import best_correlations
-from torch_sfa.envs import AimedWalk, CartPole, Pong, RandomWalk, collect
+from torch_sfa.envs import CartPole, Pong, collect
+from torch_sfa.experiment.sfa_phase import make_walk
 from torch_sfa.stacks import sfa_stack
 
 #: thesis tables: {time_frame: {component: {size: value}}}, and the "Slow Feature Nr" column
@@ -166,12 +168,14 @@ def make_env(args: argparse.Namespace, size, seed: int):
 
 def random_walk_data(args: argparse.Namespace, size, seed: int, steps: int):
     env = make_env(args, size, seed)
-    walk = RandomWalk(
-        rate=args.rw_rate, noise=args.rw_noise, retarget_prob=args.rw_retarget, seed=seed + 1
-    )
-    if args.aim_prob:
-        walk = AimedWalk(walk, aim_prob=args.aim_prob, aim_spread=args.aim_spread, seed=seed + 2)
-    got = collect(env, steps, walk, seed=seed)
+    walk = {
+        "rate": args.rw_rate,
+        "noise": args.rw_noise,
+        "retarget_prob": args.rw_retarget,
+        "aim_prob": args.aim_prob,
+        "aim_spread": args.aim_spread,
+    }
+    got = collect(env, steps, make_walk(OmegaConf.create({"walk": walk}), seed), seed=seed)
     frames, force = got.frames.float(), got.driving_force.float()
     return env, frames, force, got.episode_starts, walk_stats(args, got)
 
