@@ -1,0 +1,19 @@
+"""Errors that name what was wrong, so callers can relabel them without parsing text.
+
+``ArgumentError`` is what a constructor raises for one bad argument: it keeps the owner
+(``"FEM"``, ``"PongParams"``), the argument's name and its value as attributes. The
+experiment layer maps ``name`` to its config key (``optimizer.std``) without reading the
+message.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+class ArgumentError(ValueError):
+    """One bad constructor argument: ``owner``, ``name``, ``value`` and ``why`` as attributes."""
+
+    def __init__(self, owner: str, name: str, value: Any, why: str) -> None:
+        self.owner, self.name, self.value, self.why = owner, name, value, why
+        super().__init__(f"{owner}: {name} {why}, got {value!r}")
