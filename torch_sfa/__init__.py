@@ -13,6 +13,7 @@ from .layers import (
     QuadraticExpansion,
     TimeFrames,
     Whitening,
+    is_fittable,
 )
 from .stacks import pca_ica_stack, pca_stack, sfa_stack
 
@@ -28,6 +29,7 @@ __all__ = [
     "FitLayer",
     "NotFittedError",
     "fit",
+    "is_fittable",
     "slowness",
     "correlation",
     "best_correlations",

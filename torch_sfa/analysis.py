@@ -7,7 +7,7 @@ import math
 import torch
 from torch import Tensor
 
-from .layers.base import as_sequences, check_data, check_starts
+from .layers.data import as_sequences, check_data, check_starts
 
 
 def slowness(y: Tensor, episode_starts: Tensor | None = None) -> tuple[Tensor, Tensor]:

@@ -2,17 +2,14 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 import torch
 from torch import Tensor, nn
 
-from .layers.base import Chunk, iter_chunks
-
-
-def _is_fittable(m: nn.Module) -> bool:
-    return callable(getattr(m, "partial_fit", None)) and callable(getattr(m, "finalize", None))
+from .layers.base import is_fittable
+from .layers.data import Chunk, is_stream_factory, iter_chunks
 
 
 def leaves(module: nn.Module) -> list[nn.Module]:
@@ -46,8 +43,9 @@ def fit(
 ) -> nn.Module:
     """Fit `module` (an nn.Sequential, possibly nested, or a single layer) layer by layer.
 
-    Layer i is fitted on the output of layers < i in training mode (so Noise acts);
-    layers without `partial_fit`/`finalize` pass data through. `data` is a tensor
+    Layer i is fitted on the output of layers < i in training mode (so Noise acts): each
+    layer for which `is_fittable` holds gets ``reset()``, ``partial_fit(chunk, starts)``
+    per chunk and ``finalize()``; the others pass data through. `data` is a tensor
     (B, T, D) or (T, D), a list of chunks, or a callable returning a fresh iterable of
     chunks; a chunk is a tensor or a (tensor, episode_starts) pair. In-memory data is
     propagated once (each chunk is replaced by the current layer's output); a stream is
@@ -57,10 +55,10 @@ def fit(
     layers in a progress bar); ``i`` is the layer's index among the leaves.
     """
     layers = leaves(module)
-    fittable = [i for i, m in enumerate(layers) if _is_fittable(m)]
+    fittable = [i for i, m in enumerate(layers) if is_fittable(m)]
     module.train()
     with torch.no_grad():
-        if callable(data) and not isinstance(data, (Tensor, list, tuple)):
+        if is_stream_factory(data):
             if episode_starts is not None:
                 raise ValueError(
                     "fit: with a stream factory, episode_starts must travel with the chunks "
@@ -79,7 +77,7 @@ def _fit_in_memory(
     last = fittable[-1] if fittable else -1
     for i, m in enumerate(layers[: last + 1]):
         if i in fittable:
-            m.fit(chunks)
+            _fit_layer(m, chunks)
             if on_layer is not None:
                 on_layer(i, m)
         if i < last:
@@ -90,11 +88,22 @@ def _fit_in_memory(
 def _fit_stream(layers: list[nn.Module], fittable: list[int], factory: Any, on_layer: Any) -> None:
     for i in fittable:
         m = layers[i]
-        m.reset()
-        for x, s in iter_chunks("fit", factory):
-            for prev in layers[:i]:
-                x, s = _apply(prev, x, s)
-            m.partial_fit(x, s)
-        m.finalize()
+        _fit_layer(m, _through(layers[:i], iter_chunks("fit", factory)))
         if on_layer is not None:
             on_layer(i, m)
+
+
+def _through(prefix: list[nn.Module], chunks: Iterable[Chunk]) -> Iterator[Chunk]:
+    """The chunks run through the (fitted) layers of ``prefix``, one at a time."""
+    for x, s in chunks:
+        for prev in prefix:
+            x, s = _apply(prev, x, s)
+        yield x, s
+
+
+def _fit_layer(m: nn.Module, chunks: Iterable[Chunk]) -> None:
+    """The fit contract of `is_fittable`: reset, one partial_fit per chunk, finalize."""
+    m.reset()
+    for x, s in chunks:
+        m.partial_fit(x, s)
+    m.finalize()

@@ -1,6 +1,6 @@
 """Fit/forward layers: SFA, expansions, noise, whitening/PCA, FastICA, time frames."""
 
-from .base import FitLayer, NotFittedError
+from .base import FitLayer, NotFittedError, is_fittable
 from .expansion import PolynomialExpansion, QuadraticExpansion
 from .ica import FastICA
 from .noise import Noise
@@ -11,6 +11,7 @@ from .whitening import PCA, Whitening
 __all__ = [
     "FitLayer",
     "NotFittedError",
+    "is_fittable",
     "SFA",
     "PolynomialExpansion",
     "QuadraticExpansion",

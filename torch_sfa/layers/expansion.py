@@ -7,7 +7,8 @@ from math import comb
 import torch
 from torch import Tensor, nn
 
-from .base import SUPPORTED_DTYPES
+from .arguments import check_int
+from .data import check_float
 
 
 def monomial_indices(n: int, k: int, device: torch.device | None = None) -> Tensor:
@@ -46,9 +47,7 @@ class PolynomialExpansion(nn.Module):
 
     def __init__(self, degree: int = 2) -> None:
         super().__init__()
-        if degree < 1:
-            raise ValueError(f"PolynomialExpansion: degree must be >= 1, got {degree}")
-        self.degree = degree
+        self.degree = check_int(type(self).__name__, "degree", degree)
         self._index_cache: dict[tuple[int, str], list[Tensor]] = {}
 
     def _indices(self, n: int, device: torch.device) -> list[Tensor]:
@@ -77,10 +76,7 @@ class PolynomialExpansion(nn.Module):
 
     def forward(self, x: Tensor) -> Tensor:
         name = type(self).__name__
-        if not isinstance(x, Tensor) or x.dtype not in SUPPORTED_DTYPES:
-            raise TypeError(
-                f"{name}: expects a float32/float64 tensor, got {type(x)} {getattr(x, 'dtype', '')}"
-            )
+        check_float(name, x)
         if x.ndim < 1 or x.shape[-1] == 0:
             raise ValueError(f"{name}: expects (..., D) input with D >= 1, got {tuple(x.shape)}")
         if self.degree == 1:

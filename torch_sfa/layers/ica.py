@@ -3,13 +3,26 @@
 from __future__ import annotations
 
 import warnings
+from dataclasses import dataclass, field
 
 import torch
 from torch import Tensor
 
-from .base import FitLayer, Moments, ProjectionLayer, fix_signs, output_count, whitener
+from ..seeding import seeded_generator
+from .arguments import check_choice, check_int, check_positive, check_seed
+from .base import FitLayer, FitStats, ProjectionLayer
+from .linalg import Moments, fix_signs, output_count, whitener
 
-_FUNS = {"logcosh": "tanh", "tanh": "tanh", "pow3": "pow3", "cube": "pow3"}
+#: contrast names (sklearn's and MDP's spellings) -> the nonlinearity they use
+FUNS = {"logcosh": "tanh", "tanh": "tanh", "pow3": "pow3", "cube": "pow3"}
+
+
+@dataclass
+class ICAStats(FitStats):
+    """FastICA's fit-time data: the moments, and the chunks for the later passes."""
+
+    moments: Moments
+    chunks: list[Tensor] = field(default_factory=list)  # (M, D) float64 each
 
 
 class FastICA(ProjectionLayer):
@@ -21,8 +34,11 @@ class FastICA(ProjectionLayer):
     ``out_features`` dims and iterates from a random orthogonal start drawn with ``seed``
     until ``max |1 - |diag(W_new W^T)|| < tol`` or ``max_iter``; it warns if it did not
     converge (``converged`` / ``n_iter`` tell). Outputs have unit variance; sign: each
-    column's largest-magnitude projection coefficient is positive.
+    column's largest-magnitude projection coefficient is positive. ``seed=None`` draws the
+    start from fresh entropy (not reproducible).
     """
+
+    _stats: ICAStats | None
 
     def __init__(
         self,
@@ -31,35 +47,37 @@ class FastICA(ProjectionLayer):
         fun: str = "logcosh",
         max_iter: int = 200,
         tol: float = 1e-4,
-        seed: int | None = 0,
+        seed: int | None = None,
         clip: bool = False,
         rank_tol: float = 1e-10,
     ) -> None:
-        if fun not in _FUNS:
-            raise ValueError(f"FastICA: fun must be one of {sorted(_FUNS)}, got {fun!r}")
         super().__init__(out_features, clip=clip, rank_tol=rank_tol)
-        self.fun = fun
-        self.max_iter = max_iter
-        self.tol = tol
-        self.seed = seed
+        name = type(self).__name__
+        self.fun = check_choice(name, "fun", fun, tuple(FUNS))
+        self.max_iter = check_int(name, "max_iter", max_iter)
+        self.tol = check_positive(name, "tol", tol)
+        self.seed = check_seed(name, "seed", seed)
         self.register_buffer("n_iter", torch.zeros((), dtype=torch.long))
         self.register_buffer("converged", torch.zeros((), dtype=torch.bool))
 
+    def _start_stats(self, x: Tensor) -> ICAStats:
+        return ICAStats(x.shape[-1], Moments.around(x.reshape(-1, x.shape[-1])))
+
     def _accumulate(self, x: Tensor, starts: Tensor | None) -> None:
         x2 = x.reshape(-1, x.shape[-1])
-        mom = self._stats.setdefault("moments", Moments())
+        mom = self._stats.moments
         mom.add(mom.shifted(x2))
-        self._stats.setdefault("chunks", []).append(x2.to(torch.float64))
+        self._stats.chunks.append(x2.to(torch.float64))
 
     def _solve(self) -> None:
         name = type(self).__name__
-        mean, cov = self._stats["moments"].mean_cov()
+        mean, cov = self._stats.moments.mean_cov()
         vecs, vals, deficit = whitener(cov, self.rank_tol, name)
         k = output_count(name, self.out_features, vals.numel(), deficit, cov.shape[0], self.clip)
         white = vecs[:, :k] * vals[:k].rsqrt()
-        z = torch.cat(self._stats["chunks"]).sub_(mean) @ white
+        z = torch.cat(self._stats.chunks).sub_(mean) @ white
         w, n_iter, converged = _symmetric_fastica(
-            z, _FUNS[self.fun], self.max_iter, self.tol, self.seed
+            z, FUNS[self.fun], self.max_iter, self.tol, self.seed
         )
         if not converged:
             warnings.warn(
@@ -88,11 +106,7 @@ def _symmetric_fastica(
 ) -> tuple[Tensor, int, bool]:
     """Fixed point W <- E[g(Wz) z^T] - diag(E[g'(Wz)]) W, then symmetric decorrelation."""
     k = z.shape[1]
-    gen = torch.Generator(device="cpu")
-    if seed is None:
-        gen.seed()
-    else:
-        gen.manual_seed(seed)
+    gen = seeded_generator(seed, "cpu")  # drawn on the CPU: the same start on every device
     w = torch.randn(k, k, generator=gen, dtype=torch.float64).to(z.device)
     w = _sym_decorrelate(w)
     n = z.shape[0]

@@ -2,45 +2,62 @@
 
 from __future__ import annotations
 
+from typing import Any, Literal
+
 import torch
 from torch import Tensor, nn
 
-from .base import SUPPORTED_DTYPES
+from ..errors import ArgumentError
+from ..seeding import seeded_generator
+from .arguments import check_nonnegative, check_seed
+from .data import check_float
+
+Relative = Literal["none", "feature", "total"]
+#: the values of ``relative``; the bools False and True are aliases of "none" and "feature"
+RELATIVE_MODES: tuple[Relative, ...] = ("none", "feature", "total")
+
+
+def relative_mode(owner: str, name: str, value: Any) -> Relative:
+    """The ``relative`` choice as one of RELATIVE_MODES (False -> "none", True -> "feature")."""
+    if isinstance(value, bool):
+        return "feature" if value else "none"
+    if isinstance(value, str) and value in RELATIVE_MODES:
+        return value  # type: ignore[return-value]
+    raise ArgumentError(
+        owner, name, value, "must be 'none', 'feature' or 'total' (or False/True for none/feature)"
+    )
 
 
 class Noise(nn.Module):
     """Adds N(0, std^2) noise in training mode; the identity in eval mode.
 
     ``relative`` scales ``std`` by a spread of the input estimated (ddof=0) on each chunk:
-    ``True`` or ``"feature"`` by its RMS standard deviation sqrt(mean_i var_i), so one
-    setting suits pixels and unit-variance SFA outputs alike; ``"total"`` by its total
-    standard deviation sqrt(sum_i var_i), so one setting suits images of every size (the
-    per-pixel spread of a small moving object shrinks as the image grows; measured on Pong
-    from 5x5 to 50x50, see docs/results.md). Randomness: an explicit
-    ``generator`` (it must live on the data's device), or ``seed`` (a generator per
-    device, created lazily and seeded with ``seed``), or torch's global RNG.
+    ``"none"`` not at all (``std`` is absolute); ``"feature"`` by its RMS standard
+    deviation sqrt(mean_i var_i), so one setting suits pixels and unit-variance SFA outputs
+    alike; ``"total"`` by its total standard deviation sqrt(sum_i var_i), so one setting
+    suits images of every size (the per-pixel spread of a small moving object shrinks as
+    the image grows; see docs/results.md). ``False`` and ``True`` are accepted as aliases
+    of ``"none"`` and ``"feature"``. Randomness: an explicit ``generator`` (it must live on
+    the data's device), or ``seed`` (a generator per device, created lazily and seeded with
+    ``seed``), or torch's global RNG when both are None.
     """
 
     def __init__(
         self,
         std: float,
         *,
-        relative: bool | str = False,
+        relative: Relative | bool = "none",
         seed: int | None = None,
         generator: torch.Generator | None = None,
     ) -> None:
         super().__init__()
-        if not std >= 0:
-            raise ValueError(f"Noise: std must be >= 0, got {std}")
+        self.std = check_nonnegative("Noise", "std", std)
+        self.relative: Relative = relative_mode("Noise", "relative", relative)
+        self.seed = check_seed("Noise", "seed", seed)
+        if generator is not None and not isinstance(generator, torch.Generator):
+            raise ArgumentError("Noise", "generator", generator, "must be a torch.Generator")
         if seed is not None and generator is not None:
-            raise ValueError("Noise: give seed or generator, not both")
-        if relative not in (False, True, "feature", "total"):
-            raise ValueError(
-                f"Noise: relative must be False, True, 'feature' or 'total', got {relative!r}"
-            )
-        self.std = float(std)
-        self.relative = relative
-        self.seed = seed
+            raise ArgumentError("Noise", "generator", generator, "cannot be given with a seed")
         self.generator = generator
         self._generators: dict[str, torch.Generator] = {}
 
@@ -55,18 +72,15 @@ class Noise(nn.Module):
             return None
         key = str(device)
         if key not in self._generators:
-            self._generators[key] = torch.Generator(device=device).manual_seed(self.seed)
+            self._generators[key] = seeded_generator(self.seed, device)
         return self._generators[key]
 
     def forward(self, x: Tensor) -> Tensor:
-        if not isinstance(x, Tensor) or x.dtype not in SUPPORTED_DTYPES:
-            raise TypeError(
-                f"Noise: expects a float32/float64 tensor, got {type(x)} {getattr(x, 'dtype', '')}"
-            )
+        check_float("Noise", x)
         if not self.training or self.std == 0:
             return x
         std = self.std
-        if self.relative:
+        if self.relative != "none":
             x2 = x.detach().reshape(-1, x.shape[-1]) if x.ndim else x.detach().reshape(1, 1)
             var = x2.var(0, correction=0) if x2.shape[0] > 1 else x2.new_zeros(1)
             var = var.sum() if self.relative == "total" else var.mean()
@@ -79,4 +93,4 @@ class Noise(nn.Module):
         return x + noise.mul_(std)
 
     def extra_repr(self) -> str:
-        return f"std={self.std}, relative={self.relative}, seed={self.seed}"
+        return f"std={self.std}, relative={self.relative!r}, seed={self.seed}"

@@ -2,13 +2,27 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import torch
 from torch import Tensor
 
-from .base import Moments, ProjectionLayer, fix_signs, output_count, whitener
+from .arguments import check_choice
+from .base import FitStats, ProjectionLayer
+from .data import SUPPORTED_DTYPES
+from .linalg import Moments, fix_signs, output_count, whitener
 
 #: time steps are processed in blocks of about this many elements (float64 copies)
 _BLOCK_ELEMENTS = 1 << 23
+
+
+@dataclass
+class SFAStats(FitStats):
+    """SFA's fit-time sums: moments of the samples, scatter of their forward differences."""
+
+    moments: Moments
+    dscatter: Tensor  # (D, D) float64 sum of dx dx^T over the kept differences
+    nd: int = 0  # number of kept differences
 
 
 class SFA(ProjectionLayer):
@@ -39,6 +53,7 @@ class SFA(ProjectionLayer):
 
     _fitted = ("mean", "projection", "delta")
     _min_time = 2
+    _stats: SFAStats | None
 
     def __init__(
         self,
@@ -49,20 +64,17 @@ class SFA(ProjectionLayer):
         matmul_dtype: torch.dtype = torch.float64,
     ) -> None:
         super().__init__(out_features, clip=clip, rank_tol=rank_tol)
-        self.matmul_dtype = matmul_dtype
+        name = type(self).__name__
+        self.matmul_dtype = check_choice(name, "matmul_dtype", matmul_dtype, SUPPORTED_DTYPES)
         self.register_buffer("rank_deficit", torch.zeros((), dtype=torch.long))
 
-    def _accumulate(self, x: Tensor, starts: Tensor | None) -> None:
-        st = self._stats
-        if "moments" not in st:
-            st["moments"] = Moments(self.matmul_dtype)
-            st["nd"] = 0
-            st["dscatter"] = torch.zeros(
-                x.shape[-1], x.shape[-1], dtype=torch.float64, device=x.device
-            )
+    def _start_stats(self, x: Tensor) -> SFAStats:
         n, t, d = x.shape
-        if st["moments"].shift is None:
-            st["moments"].set_shift(x.reshape(n * t, d))
+        dscatter = torch.zeros(d, d, dtype=torch.float64, device=x.device)
+        return SFAStats(d, Moments.around(x.reshape(n * t, d), self.matmul_dtype), dscatter)
+
+    def _accumulate(self, x: Tensor, starts: Tensor | None) -> None:
+        n, t, d = x.shape
         step = max(2, _BLOCK_ELEMENTS // max(1, n * d))  # bound the float64 copies
         for a in range(0, t, step):
             a0 = max(a - 1, 0)  # one step of overlap for the difference at a
@@ -73,7 +85,7 @@ class SFA(ProjectionLayer):
 
     def _accumulate_block(self, x: Tensor, starts: Tensor | None, skip_first: bool) -> None:
         st = self._stats
-        mom: Moments = st["moments"]
+        mom = st.moments
         n, t, d = x.shape
         xs = mom.shifted(x.reshape(n * t, d)).view(n, t, d)
         mom.add((xs[:, 1:] if skip_first else xs).reshape(-1, d))
@@ -84,22 +96,22 @@ class SFA(ProjectionLayer):
             dx = dx[~starts[:, 1:]]
         else:
             dx = dx.reshape(-1, d)
-        st["nd"] += dx.shape[0]
-        st["dscatter"] += (dx.T @ dx).to(torch.float64)
+        st.nd += dx.shape[0]
+        st.dscatter += (dx.T @ dx).to(torch.float64)
 
     def _solve(self) -> None:
         st = self._stats
         name = type(self).__name__
-        if st["nd"] == 0:
+        if st.nd == 0:
             raise ValueError(
                 f"{name}: no time differences to fit: every step is an episode start "
                 "or a sequence boundary"
             )
-        mean, cov = st["moments"].mean_cov()
+        mean, cov = st.moments.mean_cov()
         vecs, vals, deficit = whitener(cov, self.rank_tol, name)
         white = vecs * vals.rsqrt()
         k = output_count(name, self.out_features, vals.numel(), deficit, cov.shape[0], self.clip)
-        dcov = white.T @ (st["dscatter"] / st["nd"]) @ white
+        dcov = white.T @ (st.dscatter / st.nd) @ white
         dvals, dvecs = torch.linalg.eigh((dcov + dcov.T) * 0.5)
         self.mean = mean
         self.projection = fix_signs(white @ dvecs[:, :k])

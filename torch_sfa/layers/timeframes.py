@@ -5,7 +5,8 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from .base import SUPPORTED_DTYPES
+from .arguments import check_int
+from .data import check_float
 
 
 class TimeFrames(nn.Module):
@@ -21,10 +22,8 @@ class TimeFrames(nn.Module):
 
     def __init__(self, frames: int = 2, gap: int = 1) -> None:
         super().__init__()
-        if frames < 1 or gap < 1:
-            raise ValueError(f"TimeFrames: frames and gap must be >= 1, got {frames}, {gap}")
-        self.frames = frames
-        self.gap = gap
+        self.frames = check_int("TimeFrames", "frames", frames)
+        self.gap = check_int("TimeFrames", "gap", gap)
 
     @property
     def window(self) -> int:
@@ -32,10 +31,7 @@ class TimeFrames(nn.Module):
 
     def forward(self, x: Tensor) -> Tensor:
         name = type(self).__name__
-        if not isinstance(x, Tensor) or x.dtype not in SUPPORTED_DTYPES:
-            raise TypeError(
-                f"{name}: expects a float32/float64 tensor, got {type(x)} {getattr(x, 'dtype', '')}"
-            )
+        check_float(name, x)
         if x.ndim < 2:
             raise ValueError(f"{name}: expects (..., T, D) input, got {x.ndim}-D {tuple(x.shape)}")
         t = x.shape[-2]

@@ -2,10 +2,22 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import torch
 from torch import Tensor
 
-from .base import Moments, ProjectionLayer, fix_signs, output_count, whitener
+from .arguments import check_choice
+from .base import FitStats, ProjectionLayer
+from .data import SUPPORTED_DTYPES
+from .linalg import Moments, fix_signs, output_count, whitener
+
+
+@dataclass
+class CovarianceStats(FitStats):
+    """The fit-time sums of Whitening and PCA: the samples' moments."""
+
+    moments: Moments
 
 
 class _CovarianceLayer(ProjectionLayer):
@@ -15,6 +27,7 @@ class _CovarianceLayer(ProjectionLayer):
     """
 
     _fitted = ("mean", "projection", "explained_variance")
+    _stats: CovarianceStats | None
 
     def __init__(
         self,
@@ -25,17 +38,21 @@ class _CovarianceLayer(ProjectionLayer):
         matmul_dtype: torch.dtype = torch.float64,
     ) -> None:
         super().__init__(out_features, clip=clip, rank_tol=rank_tol)
-        self.matmul_dtype = matmul_dtype
+        name = type(self).__name__
+        self.matmul_dtype = check_choice(name, "matmul_dtype", matmul_dtype, SUPPORTED_DTYPES)
         self.register_buffer("rank_deficit", torch.zeros((), dtype=torch.long))
 
+    def _start_stats(self, x: Tensor) -> CovarianceStats:
+        moments = Moments.around(x.reshape(-1, x.shape[-1]), self.matmul_dtype)
+        return CovarianceStats(x.shape[-1], moments)
+
     def _accumulate(self, x: Tensor, starts: Tensor | None) -> None:
-        mom = self._stats.setdefault("moments", Moments(self.matmul_dtype))
-        x2 = x.reshape(-1, x.shape[-1])
-        mom.add(mom.shifted(x2))
+        mom = self._stats.moments
+        mom.add(mom.shifted(x.reshape(-1, x.shape[-1])))
 
     def _solve(self) -> None:
         name = type(self).__name__
-        mean, cov = self._stats["moments"].mean_cov()
+        mean, cov = self._stats.moments.mean_cov()
         vecs, vals, deficit = whitener(cov, self.rank_tol, name)
         k = output_count(name, self.out_features, vals.numel(), deficit, cov.shape[0], self.clip)
         self.mean = mean

@@ -1,0 +1,74 @@
+"""Constructor-argument checks: each raises `ArgumentError(owner, name, value, why)`.
+
+Layers and stack factories call them with their own name and argument names, so a caller
+(e.g. the experiment config) can map ``err.name`` to its key without parsing the message.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Collection
+from numbers import Integral, Real
+from typing import Any, TypeVar
+
+from ..errors import ArgumentError
+
+T = TypeVar("T")
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, Integral) and not isinstance(value, bool)
+
+
+def _is_real(value: Any) -> bool:
+    return isinstance(value, Real) and not isinstance(value, bool)
+
+
+def check_int(owner: str, name: str, value: Any, *, low: int = 1) -> int:
+    """An int >= low (bools are refused)."""
+    if not _is_int(value) or value < low:
+        raise ArgumentError(owner, name, value, f"must be an int >= {low}")
+    return int(value)
+
+
+def check_out_features(owner: str, value: Any, name: str = "out_features") -> int | None:
+    """An output width: an int >= 1, or None for all usable directions."""
+    if value is not None and (not _is_int(value) or value < 1):
+        raise ArgumentError(owner, name, value, "must be an int >= 1 or None")
+    return None if value is None else int(value)
+
+
+def check_nonnegative(owner: str, name: str, value: Any) -> float:
+    """A finite real >= 0 (a noise std); inf and nan are refused."""
+    if not _is_real(value) or not math.isfinite(value) or value < 0:
+        raise ArgumentError(owner, name, value, "must be a finite number >= 0")
+    return float(value)
+
+
+def check_positive(owner: str, name: str, value: Any) -> float:
+    """A finite real > 0 (a tolerance)."""
+    if not _is_real(value) or not math.isfinite(value) or value <= 0:
+        raise ArgumentError(owner, name, value, "must be a finite number > 0")
+    return float(value)
+
+
+def check_fraction(owner: str, name: str, value: Any) -> float:
+    """A real in [0, 1) (a relative eigenvalue threshold)."""
+    if not _is_real(value) or not 0 <= value < 1:
+        raise ArgumentError(owner, name, value, "must be a number in [0, 1)")
+    return float(value)
+
+
+def check_choice(owner: str, name: str, value: Any, choices: Collection[T]) -> T:
+    """One of ``choices`` (compared with ==; a bool is never taken for an int choice)."""
+    if isinstance(value, bool) or value not in choices:
+        listed = ", ".join(repr(c) for c in choices)
+        raise ArgumentError(owner, name, value, f"must be one of {listed}")
+    return value
+
+
+def check_seed(owner: str, name: str, value: Any) -> int | None:
+    """A seed: an int, or None (fresh entropy or the global RNG, as the owner documents)."""
+    if value is not None and not _is_int(value):
+        raise ArgumentError(owner, name, value, "must be an int or None")
+    return None if value is None else int(value)

@@ -1,0 +1,123 @@
+"""Float64 statistics and linear algebra shared by the projection layers.
+
+`Moments` accumulates count, sum and scatter; `whitener`, `output_count` and `fix_signs`
+turn a covariance into kept directions with a deterministic sign; `Projector` applies a
+fitted ``(x - mean) @ projection`` fast in the input's dtype.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+
+@dataclass
+class Moments:
+    """Float64 count, sum and scatter of shifted samples (shift: the first chunk's mean).
+
+    `matmul_dtype` is the dtype of the chunk product X^T X; float64 is exact to rounding,
+    float32 is ~2x faster on CPU (the sum over chunks is still float64).
+    """
+
+    shift: Tensor  # (D,)
+    sum: Tensor  # (D,) sum of shifted samples
+    scatter: Tensor  # (D, D) sum of outer products of shifted samples
+    matmul_dtype: torch.dtype = torch.float64
+    n: int = 0
+
+    @classmethod
+    def around(cls, x2: Tensor, matmul_dtype: torch.dtype = torch.float64) -> Moments:
+        """Empty moments shifted by the mean of x2 (M, D), the first chunk's samples."""
+        shift = x2.sum(0, dtype=torch.float64) / x2.shape[0]
+        d = x2.shape[1]
+        scatter = torch.zeros(d, d, dtype=torch.float64, device=x2.device)
+        return cls(shift, torch.zeros_like(shift), scatter, matmul_dtype)
+
+    def shifted(self, x2: Tensor) -> Tensor:
+        """x2 (M, D) minus the shift, in matmul_dtype."""
+        shift = self.shift.to(self.matmul_dtype)
+        if x2.dtype != self.matmul_dtype:
+            return x2.to(self.matmul_dtype).sub_(shift)  # one copy, not two
+        return x2 - shift
+
+    def add(self, xs: Tensor) -> None:
+        """Add already shifted samples xs (M, D)."""
+        self.n += xs.shape[0]
+        self.sum += xs.sum(0, dtype=torch.float64)
+        self.scatter += (xs.T @ xs).to(torch.float64)
+
+    def mean_cov(self) -> tuple[Tensor, Tensor]:
+        """(mean, covariance with ddof=0), float64."""
+        m = self.sum / self.n
+        cov = self.scatter / self.n - torch.outer(m, m)
+        return self.shift + m, (cov + cov.T) * 0.5
+
+
+def whitener(cov: Tensor, rank_tol: float, name: str) -> tuple[Tensor, Tensor, int]:
+    """Eigen-decompose cov; return (eigvecs, eigvals) of the kept directions, descending,
+    and the number of dropped directions (eigenvalue <= rank_tol * largest)."""
+    evals, evecs = torch.linalg.eigh(cov)
+    top = evals[-1]
+    if not bool(torch.isfinite(top)) or top <= 0:
+        raise ValueError(f"{name}: the input is constant (zero covariance); nothing to fit")
+    keep = evals > rank_tol * top
+    vals, vecs = evals[keep].flip(0), evecs[:, keep].flip(1)
+    return vecs, vals, int(cov.shape[0] - vals.numel())
+
+
+def output_count(
+    name: str, out_features: int | None, rank: int, deficit: int, width: int, clip: bool
+) -> int:
+    """How many outputs to keep: out_features, all usable directions when None, and at most
+    the usable rank when ``clip`` (otherwise asking for more is a clear error)."""
+    if out_features is None:
+        return rank
+    if out_features <= rank:
+        return out_features
+    if clip:
+        return rank
+    raise ValueError(
+        f"{name}: out_features={out_features} exceeds the usable rank {rank} of the input "
+        f"({deficit} of {width} directions are (near) constant); add torch_sfa.Noise "
+        f"before it, ask for fewer features, or pass clip=True to keep at most {rank}"
+    )
+
+
+def fix_signs(projection: Tensor) -> Tensor:
+    """Flip columns so each column's largest-magnitude coefficient is positive."""
+    idx = projection.abs().argmax(0, keepdim=True)
+    sign = torch.sign(projection.gather(0, idx))
+    sign[sign == 0] = 1
+    return projection * sign
+
+
+class Projector:
+    """(x - mean) @ projection in one dtype, folding the mean into a bias when safe."""
+
+    def __init__(self, mean: Tensor, projection: Tensor, dtype: torch.dtype) -> None:
+        self.mean_src, self.src = mean, projection  # the buffers this was made from
+        self.p = projection.to(dtype)
+        self.p_t = self.p.T.contiguous()
+        self.fold = dtype == torch.float64 or _fold_is_safe(mean, projection)
+        self.bias = -(mean.to(projection.dtype) @ projection).to(dtype)
+        self.bias_col = self.bias[:, None]
+        self.mean = mean.to(dtype)
+
+    def __call__(self, x: Tensor) -> Tensor:
+        lead = x.shape[:-1]
+        x2 = x.reshape(-1, x.shape[-1])
+        if not self.fold:
+            y = (x2 - self.mean) @ self.p
+        elif x2.shape[0] > 1 and x2.stride(0) == 1:
+            # feature-major input (e.g. from PolynomialExpansion): stay feature-major
+            y = torch.addmm(self.bias_col, self.p_t, x2.T).T
+        else:
+            y = torch.addmm(self.bias, x2, self.p)
+        return y.reshape(*lead, self.p.shape[1])
+
+
+def _fold_is_safe(mean: Tensor, projection: Tensor) -> bool:
+    # x @ P - mean @ P loses float32 precision when |mean| @ |P| >> 1 (e.g. pixels 0..255).
+    return bool((mean.abs().to(projection.dtype) @ projection.abs()).max() < 100.0)
