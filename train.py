@@ -1,6 +1,7 @@
 """Entry point: ``python train.py task=pong`` (see conf/config.yaml and the README).
 
-The decorator composes the config from conf/ and the command line; everything else is
+The decorator composes the config from conf/ (typed by the schemas that importing
+``torch_sfa.experiment`` registers) and the command line; everything else is
 ``torch_sfa.experiment.run``, a plain function of that config.
 """
 

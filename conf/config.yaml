@@ -2,6 +2,7 @@
 # `python train.py task=pong` runs it with the defaults below; every key can be overridden on
 # the command line (`rl.runs=20`), and `-m` sweeps comma-separated values.
 defaults:
+  - config_schema    # the typed schema (torch_sfa/experiment/schema.py)
   - task: pong
   - features: sfa
   - optimizer: fem
@@ -16,12 +17,12 @@ resume: false        # false | true (latest matching checkpoint under paths.outp
 threads: auto        # torch CPU threads: auto = cores / parallel jobs (joblib launcher), or an int
 step_threads: 1      # at most this many while stepping environments (collection, RL rollouts):
                      # their tensors are small and extra threads cost more than they give
-                     # (1.8 vs 50 ms per RL step on a busy 2-core CPU); null = `threads`
+                     # (docs/results.md); null = `threads`
 
 # SFA phase: random-walk frames from a batch of environments.
 collect:
   frames: 96000      # total frames over all environments (each env runs frames / envs steps);
-                     # fewer overfit the quadratic layers (tuned in docs/results.md, table 4.1)
+                     # fewer overfit the quadratic layers (docs/results.md, table 4.1)
   envs: 64           # independent sequences; time derivatives never cross them
 
 # Correlation analysis: fresh random-walk data (64 x 500 frames, as in docs/results.md).
@@ -29,7 +30,7 @@ analysis:
   frames: 32000
 
 # RL phase: rl.runs independent searches, rl.episodes episodes each.  One generation is one
-# batched rollout of rl.runs x rl.popsize environments (each environment plays one episode).
+# batched rollout of rl.runs x rl.popsize x rl.episodes_per_sample environments.
 rl:
   runs: 10
   episodes: 500

@@ -17,3 +17,12 @@ class ArgumentError(ValueError):
     def __init__(self, owner: str, name: str, value: Any, why: str) -> None:
         self.owner, self.name, self.value, self.why = owner, name, value, why
         super().__init__(f"{owner}: {name} {why}, got {value!r}")
+
+
+class ConfigError(ValueError):
+    """A config value the experiment cannot run with; the message starts with the dotted key
+    (``task.image_size=0: must be an integer >= 3``)."""
+
+    def __init__(self, key: str, value: Any, why: str) -> None:
+        self.key, self.value, self.why = key, value, why
+        super().__init__(f"{key}={value!r}: {why}")

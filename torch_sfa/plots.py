@@ -67,20 +67,20 @@ def _finish(plt: Any, fig: Any, ax: Any, title: str, path: Path) -> Path:
     return path
 
 
-def eta_plot(path: Path, analysis: Mapping[str, Any], title: str = "") -> Path | None:
+def eta_plot(path: Path, analysis: Any, title: str = "") -> Path | None:
     """Sorted eta of the non-constant inputs and of the features; driving force as lines."""
     plt = _pyplot()
     if plt is None:
         return None
-    inputs = analysis["eta_inputs"][analysis["input_nonconst"]].sort().values.numpy()
-    feats = analysis["eta_features"].numpy()
+    inputs = analysis.eta_inputs[analysis.input_nonconst].sort().values.numpy()
+    feats = analysis.eta_features.numpy()
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.plot(range(len(inputs)), inputs, ".", ms=3, label="input (non-constant)")
     ax.plot(range(len(feats)), feats, "o-", ms=3, label="features")
-    for name, eta in analysis["eta_driving_force"].items():
+    for name, eta in analysis.eta_driving_force.items():
         ax.axhline(eta, ls="--", lw=0.8, color="gray")
         ax.annotate(name, (0, eta), fontsize=7, color="gray", va="bottom")
-    ax.axvline(analysis["k"] - 0.5, color="red", lw=0.8, label=f"k = {analysis['k']}")
+    ax.axvline(analysis.k - 0.5, color="red", lw=0.8, label=f"k = {analysis.k}")
     ax.set_yscale("log")
     ax.set_xlabel("index (sorted for the inputs)")
     ax.set_ylabel("eta")

@@ -1,5 +1,8 @@
 # The bare driving force (the true game state) as features: no fitted stack, only
 # standardization fitted on the collected data (its components have very different scales).
+defaults:
+  - features_schema
+  - _self_
 name: driving_force
 source: driving_force
 k: all

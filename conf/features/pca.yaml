@@ -1,5 +1,9 @@
 # PCA on the image data (figure 4.9): the policy gets the first k principal components
 # (largest variance first, PCA's own ranking), standardized.
+defaults:
+  - features_schema
+  - /stack/pca_stack_schema@stack
+  - _self_
 name: pca
 source: frames
 k: 8

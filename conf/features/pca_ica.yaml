@@ -1,5 +1,9 @@
 # PCA followed by FastICA on the image data (figure 4.9).  ICA components have no natural
 # order, so the policy gets the k slowest of them, standardized.
+defaults:
+  - features_schema
+  - /stack/pca_ica_stack_schema@stack
+  - _self_
 name: pca_ica
 source: frames
 k: 8

@@ -1,5 +1,9 @@
 # The thesis stack (section 3.2): Noise -> SFA(32) -> [Noise -> PolynomialExpansion(2) -> SFA(32)] x 4
 # on the image data.  The policy gets the k slowest outputs, standardized.
+defaults:
+  - features_schema
+  - /stack/sfa_stack_schema@stack
+  - _self_
 name: sfa
 source: frames        # what the pipeline reads: frames (flattened images) | driving_force
 k: 8                  # int | auto (slower than the slowest non-constant input) | all
@@ -12,4 +16,4 @@ stack:                # built by calling _target_ with the other keys (null valu
   out_features: 32
   degree: 2
   noise_std: null
-  relative_noise: null
+  noise_relative: null

@@ -8,6 +8,9 @@
 # while std 0.5 + inflation 1.2 gave the best last-500 reward of the settings tried
 # (driving force, 20 runs x 5000 episodes: 9.30 vs 7.40 with the defaults; see
 # docs/results_rl.md and docs/results_fig4_9.md).
+defaults:
+  - fem_schema
+  - _self_
 _target_: torch_sfa.optim.FEM
 std: 0.5
 inflation: 1.2

@@ -1,5 +1,8 @@
 # Cart-pole balancing (thesis section 3.4.1).  Every key except `name` and `walk` goes to
 # torch_sfa.envs.CartPole; null means the environment's default.
+defaults:
+  - cartpole_schema   # every CartPoleParams field is a key (null: its default)
+  - _self_
 name: cartpole
 width: 50            # image width in pixels (30x6, 40x8, 50x10, 100x20 in the thesis)
 height: 10           # image height in pixels

@@ -1,5 +1,8 @@
 # One-player Pong (thesis section 3.4.2).  Every key except `name` and `walk` goes to
 # torch_sfa.envs.Pong; null means the environment's default.
+defaults:
+  - pong_schema   # every PongParams field is a key (null: its default)
+  - _self_
 name: pong
 image_size: 10       # pixels per side: 5, 10, 20 or 50 in the thesis
 paddle_speed: 15.0   # percent of the height per step: 15 = Pong_easy, 5 = Pong_hard

@@ -6,12 +6,19 @@ Each function also works without Hydra (``run(cfg)`` called from Python with
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
-from omegaconf import DictConfig, OmegaConf
+from torch_sfa.errors import ConfigError
 
-from torch_sfa.config_checks import ConfigError, usable_cores
+
+def usable_cores() -> int:
+    """Cores this process may run on (a Slurm allocation's, not the whole node's)."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
 
 
 def _hydra() -> Any | None:
@@ -24,9 +31,8 @@ def under_hydra() -> bool:
     return _hydra() is not None
 
 
-def output_dir(cfg: DictConfig) -> Path:
+def output_dir(explicit: str | None) -> Path:
     """``paths.output_dir`` when set, else Hydra's runtime output dir (absolute)."""
-    explicit = OmegaConf.select(cfg, "paths.output_dir")
     if explicit:
         return Path(explicit).expanduser().absolute()
     hc = _hydra()
@@ -43,8 +49,9 @@ def launch_dir() -> Path:
     return Path(hc.runtime.cwd) if hc is not None and hc.runtime.cwd else Path.cwd()
 
 
-def outputs_root(cfg: DictConfig) -> Path:
-    root = Path(str(OmegaConf.select(cfg, "paths.outputs") or "outputs")).expanduser()
+def outputs_root(outputs: str | None) -> Path:
+    """``paths.outputs`` (relative to the launch dir): the root searched by ``resume=true``."""
+    root = Path(str(outputs or "outputs")).expanduser()
     return root if root.is_absolute() else launch_dir() / root
 
 
@@ -72,12 +79,3 @@ def swept_keys() -> list[str]:
         if key and not key.startswith("hydra"):
             keys.append(key)
     return keys
-
-
-def choice(key: str) -> str | None:
-    """The chosen option of a config group (``features`` -> ``sfa``), when Hydra runs."""
-    hc = _hydra()
-    if hc is None:
-        return None
-    value = hc.runtime.choices.get(key)
-    return None if value is None else str(value)

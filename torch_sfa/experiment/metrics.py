@@ -7,11 +7,10 @@ from collections.abc import Mapping
 from typing import Any
 
 from torch_sfa.experiment.rl_phase import RlHistory
+from torch_sfa.experiment.sfa_phase import SfaAnalysis
 
 
-def summarize(
-    history: RlHistory, analysis: Mapping[str, Any], fit_seconds: float
-) -> dict[str, Any]:
+def summarize(history: RlHistory, analysis: SfaAnalysis) -> dict[str, Any]:
     """The run's metrics.
 
     - ``final_reward``: mean over runs of the last episode's reward.
@@ -36,7 +35,7 @@ def summarize(
     spread = r.std(0, correction=0) if r.shape[0] > 0 else curve
     last500 = r[:, -min(500, episodes) :] if episodes else r
     steps, roll = sum(history.steps), sum(history.rollout_seconds)
-    return {
+    metrics = {
         "final_reward": float(r[:, -1].mean()),
         "last10_reward": float(r[:, -tail:].mean()),
         "best_reward": float(curve.max()),
@@ -45,20 +44,14 @@ def summarize(
         "run_last500_reward": [float(v) for v in last500.mean(1).tolist()],
         "reward_curve": [float(v) for v in curve.tolist()],
         "reward_curve_std": [float(v) for v in spread.tolist()],
-        "correlation": {k: dict(v) for k, v in analysis["correlation"].items()},
-        "eta_features": [float(e) for e in analysis["eta_features"].tolist()],
-        "eta_driving_force": dict(analysis["eta_driving_force"]),
-        "eta_input_min": float(analysis["eta_input_min"]),
-        "k": int(analysis["k"]),
-        "selected_features": list(analysis["selected"]),
-        "num_features": int(analysis["num_features"]),
+        **analysis.to_json(),
         "runs": int(r.shape[0]),
         "episodes": int(episodes),
         "env_steps": int(steps),
-        "fit_seconds": float(fit_seconds),
         "rl_seconds": float(history.seconds),
         "env_steps_per_s": float(steps / roll) if roll > 0 else 0.0,
     }
+    return metrics
 
 
 def summary_text(metrics: Mapping[str, Any], title: str, output_dir: str) -> str:

@@ -18,22 +18,17 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 from typing import Any
 
 import torch
-from omegaconf import DictConfig
 from torch import Tensor
 from tqdm.auto import tqdm
 
-from torch_sfa.config_checks import episodes_per_generation
-from torch_sfa.pipeline import (
-    PolicyFeatures,
-    derive_seed,
-    make_env,
-    make_optimizer,
-    step_threads,
-)
+from torch_sfa.experiment.features import PolicyFeatures
+from torch_sfa.experiment.schema import RlConfig
+from torch_sfa.seeding import derive_seed
 
 
 @dataclass
@@ -91,36 +86,46 @@ def _stats(optimizer: Any) -> dict[str, float]:
 class RlPhase:
     """The policy searches, their environments and their history.
 
-    ``on_generation(history, returns)`` runs after each generation (logging); ``save()``
-    returns the checkpoint payload of the RL part.
+    ``env`` must hold ``rl.runs x rl.episodes_per_generation`` environments;
+    ``make_optimizer(center, seed)`` builds the search from the (runs, n) zero center.
+    ``stepping()`` is the context the rollouts run in (e.g. a thread limit).
     """
 
-    def __init__(self, cfg: DictConfig, features: PolicyFeatures, device: torch.device) -> None:
+    def __init__(
+        self,
+        features: PolicyFeatures,
+        env: Any,
+        make_optimizer: Callable[[Tensor, int], Any],
+        rl: RlConfig,
+        *,
+        seed: int,
+        source: str = "frames",
+        device: torch.device | str = "cpu",
+        progress: bool = False,
+        stepping: Callable[[], Any] = nullcontext,
+    ) -> None:
         from torch_sfa.rl import LinearPolicy
 
-        self.cfg = cfg
         self.features = features.eval()
-        self.device = device
-        self.runs, self.popsize = int(cfg.rl.runs), int(cfg.rl.popsize)
-        self.episodes_per_sample = int(cfg.rl.get("episodes_per_sample", 1))
+        self.env = env
+        self.rl = rl
+        self.seed, self.source, self.progress, self.stepping = seed, source, progress, stepping
+        self.device = torch.device(device)
+        self.runs, self.popsize = rl.runs, rl.popsize
+        self.episodes_per_sample = rl.episodes_per_sample
         #: episodes each search plays per generation (popsize x episodes_per_sample)
-        self.episodes_per_generation = episodes_per_generation(cfg.rl)
-        self.generations = int(cfg.rl.episodes) // self.episodes_per_generation
-        self.policy = LinearPolicy(features.out_features, bias=bool(cfg.rl.bias))
-        center = torch.zeros(self.runs, self.policy.num_params, device=device)
-        self.optimizer = make_optimizer(cfg.optimizer, center, seed=derive_seed(cfg.seed, "opt"))
-        self.env = make_env(
-            cfg.task,
-            self.runs * self.episodes_per_generation,
-            device,
-            derive_seed(cfg.seed, "rl-env"),
-        )
-        self.max_steps = int(cfg.rl.max_steps or cfg.task.get("max_steps") or self._env_steps())
+        self.episodes_per_generation = rl.episodes_per_generation
+        self.generations = rl.generations
+        if env.num_envs != self.runs * self.episodes_per_generation:
+            raise ValueError(
+                f"RlPhase: env must hold rl.runs x rl.popsize x rl.episodes_per_sample = "
+                f"{self.runs * self.episodes_per_generation} environments, got {env.num_envs}"
+            )
+        self.policy = LinearPolicy(features.out_features, bias=rl.bias)
+        center = torch.zeros(self.runs, self.policy.num_params, device=self.device)
+        self.optimizer = make_optimizer(center, derive_seed(seed, "opt"))
+        self.max_steps = int(rl.max_steps or env.params.max_steps)
         self.history = RlHistory()
-
-    def _env_steps(self) -> int:
-        params = getattr(self.env, "params", None)
-        return int(getattr(params, "max_steps", 1000))
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Continue from a checkpoint loaded on the CPU: tensors move to the run's device,
@@ -133,11 +138,11 @@ class RlPhase:
         self.history = RlHistory.from_state_dict(state["history"])
 
     def state_dict(self) -> dict[str, Any]:
-        return {
-            "generation": self.history.generation,
-            "optimizer": self.optimizer.state_dict(),
-            "history": self.history.state_dict(),
-        }
+        return {"optimizer": self.optimizer.state_dict(), "history": self.history.state_dict()}
+
+    @property
+    def episodes_done(self) -> int:
+        return self.history.generation * self.episodes_per_generation
 
     def step(self) -> Tensor:
         """Play one generation; return its episode returns (R, P * episodes_per_sample)."""
@@ -146,7 +151,7 @@ class RlPhase:
         g = self.history.generation
         if self.features.noise_std > 0:
             gen = torch.Generator(device=self.device)
-            gen.manual_seed(derive_seed(self.cfg.seed, "rl-noise", g))
+            gen.manual_seed(derive_seed(self.seed, "rl-noise", g))
             self.features.generator = gen
         samples = self.optimizer.ask(popsize=self.popsize)
         # each sample's episodes sit next to each other: (R, P * E, n)
@@ -159,8 +164,8 @@ class RlPhase:
                 played,
                 self.max_steps,
                 policy=self.policy,
-                source=self.cfg.features.source,
-                seed=derive_seed(self.cfg.seed, "rollout", g),
+                source=self.source,
+                seed=derive_seed(self.seed, "rollout", g),
             )
         seconds = time.perf_counter() - t0
         returns = result.returns.detach().to(samples.dtype)
@@ -178,38 +183,39 @@ class RlPhase:
         self,
         on_generation: Callable[[RlHistory, Tensor], None],
         save: Callable[[], None],
-        stop_after_episodes: int | None = None,
     ) -> bool:
-        """Play the remaining generations; return False when stopped early (checkpointed).
+        """Play the remaining generations; return False when stopped early (checkpointed)
+        by ``rl.stop_after_episodes``.
 
-        A KeyboardInterrupt also writes a checkpoint (of the last finished generation)
-        before it propagates, so Ctrl-C or a preemption signal loses at most a generation.
+        Checkpoints every ``rl.checkpoint_every`` generations and at the end. A
+        KeyboardInterrupt (Ctrl-C, or SIGTERM turned into one by ``run_dir.on_signals``)
+        writes a checkpoint of the last finished generation before it propagates, so an
+        interruption or a preemption loses at most the generation in progress.
         """
-        cfg = self.cfg
         h = self.history
+        per_gen = self.episodes_per_generation
+        stop_after = self.rl.stop_after_episodes
         bar = tqdm(
-            total=self.generations * self.episodes_per_generation,
-            initial=h.generation * self.episodes_per_generation,
+            total=self.generations * per_gen,
+            initial=h.generation * per_gen,
             desc="rl",
             unit="episode",
-            disable=not cfg.logging.progress,
+            disable=not self.progress,
         )
-        every = int(cfg.rl.checkpoint_every)
         try:
             while h.generation < self.generations:
                 t0 = time.perf_counter()
-                with step_threads(cfg, self.device):
+                with self.stepping():
                     returns = self.step()
                 h.seconds += time.perf_counter() - t0
                 on_generation(h, returns)
-                bar.update(self.episodes_per_generation)
+                bar.update(per_gen)
                 bar.set_postfix(reward=f"{float(returns.mean()):.2f}")
-                done = h.generation * self.episodes_per_generation
-                if stop_after_episodes is not None and done >= stop_after_episodes:
+                if stop_after is not None and self.episodes_done >= stop_after:
                     if h.generation < self.generations:
                         save()
                         return False
-                if h.generation % every == 0 or h.generation == self.generations:
+                if h.generation % self.rl.checkpoint_every == 0 or h.generation == self.generations:
                     save()
         except KeyboardInterrupt:
             save()

@@ -1,36 +1,32 @@
 """The SFA phase (thesis section 3.2): random-walk data, fitting, slowness and correlation.
 
-`sfa_phase(cfg, device)` collects random-walk frames from a batch of environments, fits the
-`features` stack layer by layer, measures eta of every input (pixel or driving-force
-component), of each driving-force component and of each output feature, picks the k
-features for the policy, and correlates all outputs with the driving force on fresh data.
+Plain functions of typed arguments, callable from a test, a benchmark or a notebook:
+
+- ``collect_walk_data(task, frames=..., envs=..., seed=..., device=...) -> Data``: random-walk
+  frames and driving force of a batch of environments;
+- ``fit_stack(stack, data) -> seconds``: ``torch_sfa.fit`` with a progress bar;
+- ``fit_policy_features(stack, train, fresh, ...) -> (PolicyFeatures, SfaAnalysis)``: eta of
+  every input, driving-force component and output, the k policy features, and the
+  correlation of every output with the driving force on fresh data.
 """
 
 from __future__ import annotations
 
-import logging
+import dataclasses
 import time
 from collections.abc import Callable
+from contextlib import nullcontext
 from dataclasses import dataclass
 from typing import Any
 
 import torch
-from omegaconf import DictConfig, OmegaConf
 from torch import Tensor, nn
 from tqdm.auto import tqdm
 
-from torch_sfa.config_checks import ConfigError, check_k
-from torch_sfa.fitting import fit, leaves
-from torch_sfa.pipeline import (
-    PolicyFeatures,
-    build_stack,
-    derive_seed,
-    make_env,
-    standardization,
-    step_threads,
-)
+from torch_sfa.errors import ConfigError
+from torch_sfa.experiment.features import PolicyFeatures, standardization
+from torch_sfa.seeding import derive_seed
 
-log = logging.getLogger(__name__)
 CONSTANT_VAR = 1e-10  # a column whose variance is below this carries no information
 
 
@@ -38,60 +34,45 @@ CONSTANT_VAR = 1e-10  # a column whose variance is below this carries no informa
 class Data:
     """One random-walk data set: what the stack reads, plus frames and driving force."""
 
-    inputs: Tensor  # (B, T, D) frames or (B, T, F) driving force, as features.source says
+    inputs: Tensor  # (B, T, D) frames or (B, T, F) driving force, as the source says
     frames: Tensor  # (B, T, prod(observation_shape))
     driving_force: Tensor  # (B, T, F)
     starts: Tensor  # (B, T) bool episode starts
 
 
-AIM_KEYS = ("aim_prob", "aim_spread")  # task.walk keys that go to AimedWalk, not RandomWalk
-
-
-def walk_kwargs(task: DictConfig) -> dict[str, float]:
-    """Walk keyword arguments from ``task.walk`` (null values: the default)."""
-    walk = OmegaConf.to_container(task.walk, resolve=True) if task.get("walk") else {}
-    return {k: float(v) for k, v in walk.items() if v is not None}
-
-
-def make_walk(task: DictConfig, seed: int) -> Callable[[Tensor, Any], Tensor]:
-    """The SFA phase's policy: ``RandomWalk``, wrapped in ``AimedWalk`` when
-    ``task.walk.aim_prob`` > 0 (Pong: return a share of the balls, docs/results.md)."""
-    from torch_sfa.envs import AimedWalk, RandomWalk
-
-    kwargs = walk_kwargs(task)
-    aim = {k: kwargs.pop(k) for k in AIM_KEYS if k in kwargs}
-    walk = RandomWalk(**kwargs, seed=seed + 1)
-    if not aim.get("aim_prob"):
-        return walk
-    return AimedWalk(walk, **aim, seed=seed + 2)
-
-
-def collect_data(cfg: DictConfig, device: torch.device, frames: int, tag: str) -> Data:
-    """Random-walk data of ``frames`` frames in total from ``collect.envs`` environments."""
+def collect_walk_data(
+    task: Any,
+    *,
+    frames: int,
+    envs: int,
+    seed: int,
+    device: torch.device | str = "cpu",
+    source: str = "frames",
+    tag: str = "collect",
+    progress: bool = False,
+    stepping: Callable[[], Any] = nullcontext,
+) -> Data:
+    """``frames`` random-walk frames in total from ``envs`` environments of ``task`` (an
+    ``experiment.build.Task``), seeded by ``derive_seed(seed, tag)``; ``stepping()`` is the
+    context the environments are stepped in (e.g. a thread limit)."""
     from torch_sfa.envs import collect
 
-    envs = int(cfg.collect.envs)
     steps = frames // envs
-    seed = derive_seed(cfg.seed, tag)
-    env = make_env(cfg.task, envs, device, seed)
-    with tqdm(
-        total=steps * envs,
-        desc=f"collect ({tag})",
-        unit="frame",
-        disable=not cfg.logging.progress,
-    ) as bar:
-        walk = make_walk(cfg.task, seed)
+    run_seed = derive_seed(seed, tag)
+    env = task.make_env(envs, torch.device(device), run_seed)
+    with tqdm(total=steps * envs, desc=f"collect ({tag})", unit="frame", disable=not progress) as bar:
+        walk = task.walk.make(run_seed)
 
         def policy(obs: Tensor, env: Any) -> Tensor:
             bar.update(envs)
             return walk(obs, env)
 
-        with step_threads(cfg, device):
-            got = collect(env, steps, policy, seed=seed)
+        with stepping():
+            got = collect(env, steps, policy, seed=run_seed)
     df = got.driving_force.to(torch.float32)
     fr = got.frames.to(torch.float32)
-    source = fr if cfg.features.source == "frames" else df
-    return Data(inputs=source, frames=fr, driving_force=df, starts=got.episode_starts.bool())
+    inputs = fr if source == "frames" else df
+    return Data(inputs=inputs, frames=fr, driving_force=df, starts=got.episode_starts.bool())
 
 
 def eta_of(y: Tensor, starts: Tensor) -> tuple[Tensor, Tensor]:
@@ -108,15 +89,15 @@ def eta_of(y: Tensor, starts: Tensor) -> tuple[Tensor, Tensor]:
     return eta.float().cpu(), nonconst.cpu()
 
 
-def choose_k(k: Any, eta: Tensor, nonconst: Tensor, eta_input_min: float) -> int:
+def choose_k(k: int | str, eta: Tensor, nonconst: Tensor, eta_input_min: float) -> int:
     """The number of policy features: an int, all non-constant ones, or the section 4.1 rule."""
     available = int(nonconst.sum())
     if k == "all":
         return max(1, available)
     if k == "auto":
-        slower = int(((eta < eta_input_min) & nonconst).sum())
-        return max(1, slower)
-    check_k(k, available, what="non-constant features")
+        return max(1, int(((eta < eta_input_min) & nonconst).sum()))
+    if int(k) > available:
+        raise ConfigError("features.k", k, f"is larger than the {available} non-constant features fitted")
     return int(k)
 
 
@@ -130,11 +111,46 @@ def select(eta: Tensor, nonconst: Tensor, k: int, how: str) -> Tensor:
 
 
 @dataclass
-class SfaResult:
-    stack: nn.Module
-    features: PolicyFeatures
-    analysis: dict[str, Any]
+class SfaAnalysis:
+    """What the SFA phase measured (tensors on the CPU). ``to_json()`` is metrics.json's part,
+    ``state_dict()`` the checkpoint's (tensors and plain values only)."""
+
+    eta_pixels: Tensor  # (D,) eta of every pixel of the training frames (0: constant)
+    eta_inputs: Tensor  # (D,) eta of every stack input (pixels or driving force)
+    input_nonconst: Tensor  # (D,) bool
+    eta_input_min: float  # the slowest non-constant input
+    eta_features: Tensor  # (M,) eta of every output feature, in output order
+    eta_driving_force: dict[str, float]
+    num_features: int
+    k: int
+    selected: list[int]  # the k policy features (output indices)
+    correlation: dict[str, dict[str, float | int]]  # {name: {"feature": i, "corr": r}}
+    sample_frames: Tensor  # (n, D) the first training frames, for TensorBoard (a copy)
+    frames_collected: int
     fit_seconds: float
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "correlation": {k: dict(v) for k, v in self.correlation.items()},
+            "eta_features": [float(e) for e in self.eta_features.tolist()],
+            "eta_driving_force": dict(self.eta_driving_force),
+            "eta_input_min": float(self.eta_input_min),
+            "k": int(self.k),
+            "selected_features": list(self.selected),
+            "num_features": int(self.num_features),
+            "fit_seconds": float(self.fit_seconds),
+        }
+
+    def state_dict(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+    @classmethod
+    def from_state_dict(cls, state: dict[str, Any]) -> SfaAnalysis:
+        names = {f.name for f in dataclasses.fields(cls)}
+        missing = names - set(state)
+        if missing:
+            raise KeyError(f"SfaAnalysis: missing {sorted(missing)}")
+        return cls(**{k: state[k] for k in names})
 
 
 def _outputs(stack: nn.Module, x: Tensor) -> Tensor:
@@ -142,28 +158,44 @@ def _outputs(stack: nn.Module, x: Tensor) -> Tensor:
         return stack.eval()(x)
 
 
-def fit_stack(cfg: DictConfig, data: Data, device: torch.device) -> tuple[nn.Module, float]:
-    """Fit the `features` stack on the collected data with `torch_sfa.fit`; return it (eval
-    mode) and the seconds. The progress bar counts fitted layers."""
-    stack = build_stack(cfg.features, seed=derive_seed(cfg.seed, "stack")).to(device)
+def fit_stack(stack: nn.Module, data: Data, *, progress: bool = False) -> float:
+    """Fit ``stack`` layer by layer on ``data.inputs`` with ``torch_sfa.fit``; return the
+    seconds. The progress bar counts fitted layers."""
+    from torch_sfa import fit, is_fittable
+    from torch_sfa.fitting import leaves
+
     t0 = time.perf_counter()
-    total = sum(callable(getattr(m, "partial_fit", None)) for m in leaves(stack))
-    with tqdm(total=total, desc="fit", unit="layer", disable=not cfg.logging.progress) as bar:
+    total = sum(is_fittable(m) for m in leaves(stack))
+    with tqdm(total=total, desc="fit", unit="layer", disable=not progress) as bar:
 
         def done(i: int, m: nn.Module) -> None:
             bar.update(1)
             bar.set_postfix(layer=f"{i}:{type(m).__name__}")
 
         fit(stack, data.inputs, episode_starts=data.starts, on_layer=done)
-    return stack, time.perf_counter() - t0
+    return time.perf_counter() - t0
 
 
-def sfa_phase(cfg: DictConfig, device: torch.device, names: tuple[str, ...]) -> SfaResult:
-    """Run the whole SFA phase and the analyses; ``names`` are the driving-force names."""
+def fit_policy_features(
+    stack: nn.Module,
+    train: Data,
+    fresh: Data,
+    *,
+    names: tuple[str, ...],
+    k: int | str = 8,
+    select_by: str = "slowest",
+    standardize: bool = True,
+    rl_noise_std: float = 0.0,
+    sample_frames: int = 16,
+    fit_seconds: float = 0.0,
+) -> tuple[PolicyFeatures, SfaAnalysis]:
+    """The policy features of a fitted ``stack`` and the analysis of the SFA phase.
+
+    eta on ``train`` (inputs, pixels, driving force, outputs), the k policy features
+    (``k`` int, ``auto`` or ``all``; the slowest or the first), standardized on ``train``,
+    and each driving-force component's best-correlated output on ``fresh``.
+    """
     from torch_sfa.analysis import best_correlations
-
-    train = collect_data(cfg, device, int(cfg.collect.frames), "collect")
-    stack, fit_seconds = fit_stack(cfg, train, device)
 
     eta_pixels, _ = eta_of(train.frames, train.starts)
     eta_inputs, input_nonconst = eta_of(train.inputs, train.starts)
@@ -171,63 +203,89 @@ def sfa_phase(cfg: DictConfig, device: torch.device, names: tuple[str, ...]) -> 
     y = _outputs(stack, train.inputs)
     eta_features, feat_nonconst = eta_of(y, train.starts)
     if not bool(input_nonconst.any()):
-        raise ConfigError("task", dict(cfg.task), "gives constant inputs: nothing to learn from")
+        raise ConfigError("task", names, "gives constant inputs: nothing to learn from")
     eta_input_min = float(eta_inputs[input_nonconst].min())
-    k = choose_k(cfg.features.k, eta_features, feat_nonconst, eta_input_min)
-    index = select(eta_features, feat_nonconst, k, cfg.features.select)
-    mean, std = standardization(y.index_select(-1, index.to(y.device)), cfg.features.standardize)
-    features = PolicyFeatures(
-        stack, index.to(device), mean, std, noise_std=float(cfg.features.rl_noise_std)
-    )
+    chosen = choose_k(k, eta_features, feat_nonconst, eta_input_min)
+    index = select(eta_features, feat_nonconst, chosen, select_by)
+    device = y.device
+    mean, std = standardization(y.index_select(-1, index.to(device)), standardize)
+    features = PolicyFeatures(stack, index.to(device), mean, std, noise_std=rl_noise_std)
 
-    fresh = collect_data(cfg, device, int(cfg.analysis.frames), "analysis")
     y_fresh = _outputs(stack, fresh.inputs)
     best_idx, best_corr = best_correlations(y_fresh, fresh.driving_force)
     correlation = {
         name: {"feature": int(i), "corr": float(r)}
         for name, i, r in zip(names, best_idx.tolist(), best_corr.tolist(), strict=True)
     }
-    n_frames = int(cfg.logging.frames)
-    analysis = {
-        "eta_pixels": eta_pixels,
-        "eta_inputs": eta_inputs,
-        "input_nonconst": input_nonconst,
-        "eta_input_min": eta_input_min,
-        "eta_features": eta_features,
-        "eta_driving_force": {n: float(e) for n, e in zip(names, eta_df.tolist(), strict=True)},
-        "num_features": int(y.shape[-1]),
-        "k": k,
-        "selected": index.tolist(),
-        "correlation": correlation,
-        "sample_frames": train.frames[0, :n_frames].cpu(),
-        "frames_collected": int(train.frames.shape[0] * train.frames.shape[1]),
-    }
-    return SfaResult(stack=stack, features=features, analysis=analysis, fit_seconds=fit_seconds)
+    analysis = SfaAnalysis(
+        eta_pixels=eta_pixels,
+        eta_inputs=eta_inputs,
+        input_nonconst=input_nonconst,
+        eta_input_min=eta_input_min,
+        eta_features=eta_features,
+        eta_driving_force={n: float(e) for n, e in zip(names, eta_df.tolist(), strict=True)},
+        num_features=int(y.shape[-1]),
+        k=chosen,
+        selected=index.tolist(),
+        correlation=correlation,
+        sample_frames=train.frames[0, :sample_frames].cpu().clone(),
+        frames_collected=int(train.frames.shape[0] * train.frames.shape[1]),
+        fit_seconds=float(fit_seconds),
+    )
+    return features, analysis
 
 
-def restore(
-    cfg: DictConfig, device: torch.device, saved: dict[str, Any], analysis: dict[str, Any]
-) -> PolicyFeatures:
-    """Rebuild the fitted policy features from a checkpoint without refitting."""
-    stack = build_stack(cfg.features, seed=derive_seed(cfg.seed, "stack"))
+def run_sfa_phase(exp: Any) -> tuple[PolicyFeatures, SfaAnalysis]:
+    """The whole SFA phase of an ``Experiment``: collect, fit, analyse."""
+    common = dict(
+        envs=exp.collect.envs,
+        seed=exp.seed,
+        device=exp.device,
+        source=exp.features.source,
+        progress=exp.logging.progress,
+        stepping=exp.stepping,
+    )
+    train = collect_walk_data(exp.task, frames=exp.collect.frames, tag="collect", **common)
+    stack = make_stack(exp).to(exp.device)
+    fit_seconds = fit_stack(stack, train, progress=exp.logging.progress)
+    fresh = collect_walk_data(exp.task, frames=exp.analysis.frames, tag="analysis", **common)
+    return fit_policy_features(
+        stack,
+        train,
+        fresh,
+        names=exp.task.driving_force_names,
+        k=exp.features.k,
+        select_by=exp.features.select,
+        standardize=exp.features.standardize,
+        rl_noise_std=exp.features.rl_noise_std,
+        sample_frames=exp.logging.frames,
+        fit_seconds=fit_seconds,
+    )
+
+
+def make_stack(exp: Any) -> nn.Module:
+    """The unfitted stack of an ``Experiment`` (identity without one), seeded as always."""
+    factory = exp.features.stack
+    return nn.Identity() if factory is None else factory(derive_seed(exp.seed, "stack"))
+
+
+def restore_features(exp: Any, saved: dict[str, Any]) -> PolicyFeatures:
+    """Rebuild the fitted policy features from a checkpoint's ``pipeline`` without refitting."""
+    stack = make_stack(exp)
     if saved["stack"] is not None:
         stack.load_state_dict(saved["stack"])
-    stack = stack.to(device).eval()
+    stack = stack.to(exp.device).eval()
     return PolicyFeatures(
         stack,
-        saved["index"].to(device),
-        saved["mean"].to(device),
-        saved["std"].to(device),
-        noise_std=float(cfg.features.rl_noise_std),
+        saved["index"].to(exp.device),
+        saved["mean"].to(exp.device),
+        saved["std"].to(exp.device),
+        noise_std=exp.features.rl_noise_std,
     )
 
 
 def pipeline_state(features: PolicyFeatures) -> dict[str, Any]:
-    """What `restore` needs: the stack's state_dict and the selection/standardization."""
-    stack_state = None if isinstance(features.stack, nn.Identity) else features.stack.state_dict()
-    return {
-        "stack": stack_state,
-        "index": features.index.cpu(),
-        "mean": features.mean.cpu(),
-        "std": features.std.cpu(),
-    }
+    """What ``restore_features`` needs: the stack's state_dict and the selection buffers."""
+    stack = features.stack
+    stack_state = None if isinstance(stack, nn.Identity) else stack.state_dict()
+    return {"stack": stack_state, **features.selection_state()}

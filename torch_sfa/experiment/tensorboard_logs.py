@@ -1,15 +1,18 @@
-"""TensorBoard helpers for the experiment, with CleanRL-style namespaced tags.
+"""TensorBoard logs of the experiment, with CleanRL's tag names where they mean the same.
 
-- ``charts/episode_reward`` (mean over runs), ``charts/episode_reward_{min,max,std}``:
-  x = episodes per run.  ``charts/env_steps_per_s``: x = episodes.
-- ``fem/<stat>``: the optimizer's ``stats()`` (step size, covariance trace, ...), x = episodes.
+- ``charts/episodic_return`` (mean over runs; CleanRL's name),
+  ``charts/episodic_return_{min,max,std}``: x = episodes per run.
+- ``charts/SPS``: RL environment steps per second of rollout (CleanRL's name), x = episodes.
+- ``optimizer/<stat>``: the policy search's ``stats()`` (FEM: step size, covariance trace,
+  ...; the hill climber: its own), x = episodes.
 - ``sfa/eta``: eta of output feature i at x = i (figure 4.1's curve); ``sfa/eta_driving_force/
   <name>``, ``sfa/eta_input_min``, ``sfa/k``.
 - images ``env/frames`` and ``sfa/slowness_heatmap`` (figure 4.8); text ``config`` and
   ``correlation`` (markdown tables); ``add_hparams`` with the swept values.
 
-This module is ``torch_sfa.logging``: import it by that absolute name (it is not the stdlib
-``logging``).
+A resumed run in its own dir opens the writer with ``purge_step`` at the first generation it
+plays again, so TensorBoard drops the points written after that checkpoint and shows no
+duplicates.
 """
 
 from __future__ import annotations
@@ -22,12 +25,13 @@ import torch
 from torch import Tensor
 from torch.utils.tensorboard import SummaryWriter
 
-from torch_sfa.config_checks import flatten
+from torch_sfa.experiment.checkpoint import flatten
 
 
-def open_writer(log_dir: Path) -> SummaryWriter:
-    """One writer per job, in the job's output dir (one TensorBoard run per job)."""
-    return SummaryWriter(log_dir=str(log_dir))
+def open_writer(log_dir: Path, purge_step: int | None = None) -> SummaryWriter:
+    """One writer per job, in the job's output dir (one TensorBoard run per job); events at
+    steps >= ``purge_step`` written before are hidden (a resumed run's own dir)."""
+    return SummaryWriter(log_dir=str(log_dir), purge_step=purge_step)
 
 
 def markdown_table(header: tuple[str, ...], rows: list[tuple[Any, ...]]) -> str:
@@ -49,16 +53,16 @@ def correlation_markdown(correlation: Mapping[str, Mapping[str, Any]]) -> str:
     return markdown_table(("driving force", "feature", "r", "abs r"), rows)
 
 
-def log_analysis(writer: SummaryWriter, analysis: Mapping[str, Any]) -> None:
+def log_analysis(writer: SummaryWriter, analysis: Any) -> None:
     """The slowness and correlation results of the SFA phase."""
-    for i, eta in enumerate(analysis["eta_features"].tolist()):
+    for i, eta in enumerate(analysis.eta_features.tolist()):
         writer.add_scalar("sfa/eta", eta, i)
-    for name, eta in analysis["eta_driving_force"].items():
+    for name, eta in analysis.eta_driving_force.items():
         writer.add_scalar(f"sfa/eta_driving_force/{name}", eta, 0)
-    writer.add_scalar("sfa/eta_input_min", analysis["eta_input_min"], 0)
-    writer.add_scalar("sfa/k", analysis["k"], 0)
-    writer.add_histogram("sfa/eta_pixels", analysis["eta_pixels"].float(), 0)
-    writer.add_text("correlation", correlation_markdown(analysis["correlation"]), 0)
+    writer.add_scalar("sfa/eta_input_min", analysis.eta_input_min, 0)
+    writer.add_scalar("sfa/k", analysis.k, 0)
+    writer.add_histogram("sfa/eta_pixels", analysis.eta_pixels.float(), 0)
+    writer.add_text("correlation", correlation_markdown(analysis.correlation), 0)
 
 
 def _tiles(x: Tensor) -> Tensor:
@@ -104,14 +108,14 @@ def log_generation(
     r = returns.float().cpu()
     for p in range(r.shape[1]):
         col, x = r[:, p], first_episode + p + 1
-        writer.add_scalar("charts/episode_reward", float(col.mean()), x)
-        writer.add_scalar("charts/episode_reward_min", float(col.min()), x)
-        writer.add_scalar("charts/episode_reward_max", float(col.max()), x)
-        writer.add_scalar("charts/episode_reward_std", float(col.std(correction=0)), x)
+        writer.add_scalar("charts/episodic_return", float(col.mean()), x)
+        writer.add_scalar("charts/episodic_return_min", float(col.min()), x)
+        writer.add_scalar("charts/episodic_return_max", float(col.max()), x)
+        writer.add_scalar("charts/episodic_return_std", float(col.std(correction=0)), x)
     x = first_episode + r.shape[1]
-    writer.add_scalar("charts/env_steps_per_s", steps_per_s, x)
+    writer.add_scalar("charts/SPS", steps_per_s, x)
     for k, v in stats.items():
-        writer.add_scalar(f"fem/{k}", v, x)
+        writer.add_scalar(f"optimizer/{k}", v, x)
 
 
 def hparam_value(v: Any) -> int | float | str | bool:

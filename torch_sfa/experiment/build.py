@@ -1,0 +1,418 @@
+"""From the composed config to typed objects: the only code past ``train.py`` that reads it.
+
+``build(cfg) -> Experiment`` refuses unknown keys, builds every object the run needs (env
+params, walk, feature stack, optimizer) once as a probe, and checks the few cross-field
+rules, all before any long work: a bad value fails in about a second with a ``ConfigError``
+naming its dotted key. Constructors raise ``ArgumentError`` carrying the argument's name,
+which becomes the key (``optimizer.std``); no message text is parsed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import math
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from hydra.errors import InstantiationException
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+from torch import Tensor, nn
+
+from torch_sfa.errors import ArgumentError, ConfigError
+from torch_sfa.experiment import jobenv
+from torch_sfa.experiment.schema import (
+    TASK_KEYS,
+    AnalysisConfig,
+    CollectConfig,
+    Config,
+    FeaturesConfig,
+    LoggingConfig,
+    RlConfig,
+)
+from torch_sfa.seeding import derive_seed
+
+Policy = Callable[[Tensor, Any], Tensor]
+OptimizerFactory = Callable[[Tensor, int], Any]
+
+
+# ------------------------------------------------------------------- typed objects
+@dataclass(frozen=True)
+class Walk:
+    """The SFA phase's policy settings: ``RandomWalk`` keywords and ``AimedWalk``'s."""
+
+    random_walk: Mapping[str, float]
+    aim_prob: float = 0.0
+    aim_spread: float | None = None
+
+    def make(self, seed: int) -> Policy:
+        """``RandomWalk(seed + 1)``, wrapped in ``AimedWalk(seed + 2)`` when ``aim_prob`` > 0
+        (Pong: return a share of the balls, docs/results.md)."""
+        from torch_sfa.envs import AimedWalk, RandomWalk
+
+        walk = RandomWalk(**self.random_walk, seed=seed + 1)
+        if not self.aim_prob:
+            return walk
+        aim = {"aim_prob": self.aim_prob}
+        if self.aim_spread is not None:
+            aim["aim_spread"] = self.aim_spread
+        return AimedWalk(walk, **aim, seed=seed + 2)
+
+
+@dataclass(frozen=True)
+class Task:
+    """One registered task with its params, time frame and SFA-phase walk."""
+
+    name: str
+    params: Any
+    time_frame: bool
+    walk: Walk
+
+    def make_env(self, num_envs: int, device: torch.device, seed: int) -> Any:
+        """``num_envs`` environments; frames go to a ring of buffers (``collect`` copies
+        them and a rollout uses each observation once)."""
+        from torch_sfa.envs.registry import make_env
+
+        return make_env(
+            self.name,
+            num_envs,
+            self.params,
+            time_frame=self.time_frame,
+            device=device,
+            seed=seed,
+            reuse_buffers=True,
+        )
+
+    @property
+    def frame_shape(self) -> tuple[int, ...]:
+        from torch_sfa.envs.registry import TASKS
+
+        h, w = TASKS[self.name].frame_shape(self.params)
+        return (2, h, w) if self.time_frame else (h, w)
+
+    @property
+    def driving_force_names(self) -> tuple[str, ...]:
+        from torch_sfa.envs.registry import TASKS
+
+        return tuple(TASKS[self.name].driving_force_names)
+
+
+@dataclass(frozen=True)
+class Features:
+    """The policy-feature settings; ``stack(seed)`` builds the unfitted stack (None: none)."""
+
+    name: str
+    source: str
+    k: int | str
+    select: str
+    standardize: bool
+    rl_noise_std: float
+    stack: Callable[[int], nn.Module] | None
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """Everything ``run`` needs, as objects. ``config`` is the resolved plain config (for
+    the checkpoint and TensorBoard), never read for settings."""
+
+    seed: int
+    device: torch.device
+    threads: int
+    step_threads: int | None
+    resume: bool | Path
+    task: Task
+    features: Features
+    optimizer: OptimizerFactory
+    optimizer_name: str
+    collect: CollectConfig
+    analysis: AnalysisConfig
+    rl: RlConfig
+    logging: LoggingConfig
+    output_dir: Path
+    outputs_root: Path
+    config: dict[str, Any]
+    hparams: dict[str, Any]
+
+    @property
+    def title(self) -> str:
+        return f"{self.task.name} / {self.features.name}"
+
+    @contextmanager
+    def stepping(self) -> Iterator[None]:
+        """Limit torch's CPU threads to ``step_threads`` while stepping environments:
+        their tensors are small and extra threads cost more than they give."""
+        before = torch.get_num_threads()
+        if self.device.type == "cpu" and self.step_threads:
+            torch.set_num_threads(min(before, self.step_threads))
+        try:
+            yield
+        finally:
+            torch.set_num_threads(before)
+
+
+# ------------------------------------------------------------------------- checks
+def check_keys(node: Any, schema: type | None = None, prefix: str = "") -> None:
+    """Refuse keys a structured node's dataclass does not declare (``+rl.episode=5``)."""
+    if not isinstance(node, DictConfig):
+        return
+    schema = OmegaConf.get_type(node) if schema is None else schema
+    if dataclasses.is_dataclass(schema):
+        known = {f.name for f in dataclasses.fields(schema)}
+        for key in node.keys():
+            if key not in known:
+                raise ConfigError(
+                    f"{prefix}{key}",
+                    OmegaConf.select(node, str(key), throw_on_resolution_failure=False),
+                    f"is not a setting of {prefix.rstrip('.') or 'the config'} "
+                    f"({', '.join(sorted(known))})",
+                )
+    for key in node.keys():
+        check_keys(node._get_node(key), None, f"{prefix}{key}.")
+
+
+def _to_object(node: Any, key: str) -> Any:
+    """A settings dataclass from its node; its ``__post_init__`` ranges become ConfigErrors."""
+    try:
+        return OmegaConf.to_object(node)
+    except ArgumentError as err:
+        raise ConfigError(f"{key}.{err.name}", err.value, err.why) from err
+
+
+def _plain(node: Any) -> dict[str, Any]:
+    """A config node as a dict without its null values (null = the callee's default)."""
+    out = OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else node
+    return {k: v for k, v in dict(out or {}).items() if v is not None}
+
+
+def resolve_device(value: Any) -> torch.device:
+    """``auto`` -> CUDA when present, else CPU; a CUDA device asked for where there is none fails."""
+    why = "must be auto, cpu, cuda or cuda:N"
+    if not isinstance(value, str):
+        raise ConfigError("device", value, why)
+    if value == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        device = torch.device(value)
+    except RuntimeError as err:
+        raise ConfigError("device", value, why) from err
+    if device.type == "cuda":
+        if not torch.cuda.is_available():
+            raise ConfigError("device", value, "CUDA was asked for but torch sees no CUDA device")
+        if device.index is not None and device.index >= torch.cuda.device_count():
+            raise ConfigError(
+                "device", value, f"only {torch.cuda.device_count()} CUDA device(s) present"
+            )
+    elif device.type != "cpu":
+        raise ConfigError("device", value, why)
+    return device
+
+
+def resolve_threads(value: Any, parallel_jobs: int) -> int:
+    """Torch CPU threads for this job: ``auto`` shares the cores among parallel jobs."""
+    if value == "auto":
+        return max(1, jobenv.usable_cores() // max(1, parallel_jobs))
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ConfigError("threads", value, "must be auto or an integer >= 1")
+    return value
+
+
+def _resume(value: Any) -> bool | Path:
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, str) and value.strip():
+        low = value.lower()
+        return low == "true" if low in ("true", "false") else Path(value).expanduser()
+    raise ConfigError("resume", value, "must be true, false or a checkpoint path")
+
+
+# ---------------------------------------------------------------------- builders
+def build_task(node: DictConfig) -> Task:
+    """The task's env params and walk, built (so their constructors check every value)."""
+    from torch_sfa.envs import RandomWalk
+    from torch_sfa.envs.registry import TASKS
+
+    name = node.name
+    if name not in TASKS:
+        raise ConfigError("task.name", name, f"must be one of {', '.join(sorted(TASKS))}")
+    fields = {k: v for k, v in _plain(node).items() if k not in TASK_KEYS}
+    try:
+        params = TASKS[name].params_type(**fields)
+    except ArgumentError as err:
+        raise ConfigError(f"task.{err.name}", err.value, err.why) from err
+    walk_cfg = _plain(node.walk)
+    aim_prob = walk_cfg.pop("aim_prob", 0.0)
+    aim_spread = walk_cfg.pop("aim_spread", None)
+    walk = Walk({k: float(v) for k, v in walk_cfg.items()}, float(aim_prob), aim_spread)
+    try:
+        RandomWalk(**walk.random_walk)
+        if aim_prob:
+            from torch_sfa.envs import AimedWalk
+
+            AimedWalk(RandomWalk(), **{"aim_prob": aim_prob, "aim_spread": aim_spread or 0.0})
+    except ArgumentError as err:
+        raise ConfigError(f"task.walk.{err.name}", err.value, err.why) from err
+    if aim_prob and name != "pong":
+        raise ConfigError(
+            "task.walk.aim_prob", aim_prob, "must be 0 or null: only Pong has a ball to aim at"
+        )
+    return Task(name, params, bool(node.time_frame), walk)
+
+
+def _instantiate_error(key: str, err: Exception) -> ConfigError:
+    """The ConfigError of a failed ``instantiate``: the argument's key when a constructor
+    raised ``ArgumentError``, the ``_target_`` when the import failed."""
+    cause = err.__cause__ if isinstance(err, InstantiationException) else err
+    if isinstance(cause, ArgumentError):
+        return ConfigError(f"{key}.{cause.name}", cause.value, f"{cause.owner}: {cause.why}")
+    return ConfigError(key, None, str(err))
+
+
+def build_features(node: DictConfig, seed: int) -> Features:
+    """Feature settings and the stack factory; the stack is built once as a probe."""
+    settings: FeaturesConfig = _to_object_features(node)
+    stack = None
+    if node.stack is not None:
+        spec = _plain(node.stack)
+        if not isinstance(spec.get("_target_"), str):
+            raise ConfigError("features.stack._target_", spec.get("_target_"), "must be set")
+        try:
+            factory = instantiate(spec, _partial_=True)
+        except InstantiationException as err:
+            raise ConfigError("features.stack._target_", spec["_target_"], str(err)) from err
+
+        takes_seed = "seed" in inspect.signature(factory.func).parameters
+
+        def stack(s: int, factory: Any = factory) -> nn.Module:
+            return factory(seed=s) if takes_seed else factory()
+
+        try:
+            probe = stack(derive_seed(seed, "stack"))
+        except (ArgumentError, TypeError, ValueError) as err:
+            raise _instantiate_error("features.stack", err) from err
+        out = spec.get("out_features")
+        if isinstance(settings.k, int) and isinstance(out, int) and settings.k > out:
+            raise ConfigError(
+                "features.k",
+                settings.k,
+                f"is larger than the {out} features fitted (features.stack.out_features={out})",
+            )
+        del probe
+    return Features(
+        name=settings.name,
+        source=settings.source.value,
+        k=settings.k,
+        select=settings.select.value,
+        standardize=settings.standardize,
+        rl_noise_std=float(settings.rl_noise_std),
+        stack=stack,
+    )
+
+
+def _to_object_features(node: DictConfig) -> FeaturesConfig:
+    """FeaturesConfig without its stack node (built separately, it has its own schema)."""
+    plain = OmegaConf.to_container(node, resolve=True)
+    assert isinstance(plain, dict)
+    plain["stack"] = None
+    try:
+        return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(FeaturesConfig), plain))
+    except ArgumentError as err:
+        raise ConfigError(f"features.{err.name}", err.value, err.why) from err
+
+
+def build_optimizer(node: DictConfig, runs: int, seed: int) -> tuple[OptimizerFactory, str]:
+    """``factory(center, seed)`` of the policy search; probed on a (runs, 2) center."""
+    spec = _plain(node)
+    target = spec.get("_target_")
+    if not isinstance(target, str):
+        raise ConfigError("optimizer._target_", target, "must be set (see conf/optimizer)")
+    try:
+        partial = instantiate(spec, _partial_=True)
+    except InstantiationException as err:
+        raise ConfigError("optimizer._target_", target, str(err)) from err
+
+    def factory(center: Tensor, s: int) -> Any:
+        return partial(center, seed=s)
+
+    try:
+        factory(torch.zeros(runs, 2), derive_seed(seed, "opt"))
+    except (ArgumentError, TypeError, ValueError) as err:
+        raise _instantiate_error("optimizer", err) from err
+    return factory, target.rsplit(".", 1)[-1]
+
+
+def _hparams(cfg: DictConfig, task: Task, features: Features, optimizer: str) -> dict[str, Any]:
+    """The values a sweep compares: the main knobs plus every key set on the command line."""
+    keys = ["seed", "features.k", "rl.runs", "rl.episodes", "rl.popsize", "rl.episodes_per_sample"]
+    keys += ["task.time_frame"]
+    keys += ["task.image_size", "task.paddle_speed"] if task.name == "pong" else []
+    keys += ["task.width", "task.height"] if task.name == "cartpole" else []
+    out: dict[str, Any] = {"task": task.name, "features": features.name, "optimizer": optimizer}
+    for key in keys + jobenv.swept_keys():
+        if key in ("task", "features", "optimizer", "experiment", "sweep"):
+            continue
+        value = OmegaConf.select(cfg, key)
+        if value is not None and not OmegaConf.is_config(value):
+            out[key] = value.value if hasattr(value, "value") else value
+    return out
+
+
+def build(cfg: DictConfig) -> Experiment:
+    """Check ``cfg`` and turn it into an ``Experiment`` (see the module docstring)."""
+    for key in ("task", "features", "optimizer"):
+        if OmegaConf.select(cfg, key) is None:
+            raise ConfigError(key, None, "is missing from the config")
+    check_keys(cfg, Config)
+    seed = cfg.seed
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError("seed", seed, "must be an integer >= 0")
+    step = cfg.step_threads
+    if step is not None and step < 1:
+        raise ConfigError("step_threads", step, "must be null or an integer >= 1")
+    collect = _to_object(cfg.collect, "collect")
+    analysis = _to_object(cfg.analysis, "analysis")
+    if analysis.frames // collect.envs < 2:
+        raise ConfigError(
+            "analysis.frames",
+            analysis.frames,
+            f"gives fewer than 2 frames per environment (collect.envs={collect.envs})",
+        )
+    rl = _to_object(cfg.rl, "rl")
+    logging_cfg = _to_object(cfg.logging, "logging")
+    task = build_task(cfg.task)
+    features = build_features(cfg.features, seed)
+    optimizer, optimizer_name = build_optimizer(cfg.optimizer, rl.runs, seed)
+    if features.stack is None and isinstance(features.k, int):
+        width = math.prod(task.frame_shape) if features.source == "frames" else len(
+            task.driving_force_names
+        )
+        if features.k > width:
+            raise ConfigError(
+                "features.k", features.k, f"is larger than the {width} inputs ({features.source})"
+            )
+    threads = resolve_threads(cfg.threads, jobenv.parallel_jobs())
+    config = OmegaConf.to_container(cfg, resolve=True, enum_to_str=True)
+    assert isinstance(config, dict)
+    return Experiment(
+        seed=seed,
+        device=resolve_device(cfg.device),
+        threads=threads,
+        step_threads=step,
+        resume=_resume(cfg.resume),
+        task=task,
+        features=features,
+        optimizer=optimizer,
+        optimizer_name=optimizer_name,
+        collect=collect,
+        analysis=analysis,
+        rl=rl,
+        logging=logging_cfg,
+        output_dir=jobenv.output_dir(cfg.paths.output_dir),
+        outputs_root=jobenv.outputs_root(cfg.paths.outputs),
+        config=config,
+        hparams=_hparams(cfg, task, features, optimizer_name),
+    )

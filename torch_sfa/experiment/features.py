@@ -1,0 +1,74 @@
+"""The policy features: the fitted stack, the chosen outputs, per-column standardization.
+
+``PolicyFeatures(stack, index, mean, std)`` maps observations (..., D) to the k policy inputs.
+SFA outputs already have unit variance, but the driving force and raw pixels do not, and a
+LinearPolicy searched with an isotropic FEM start needs inputs of similar scale. Per-column
+scaling (not whitening) keeps each column's meaning, so the correlation table still names
+driving-force components.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+
+from torch_sfa.errors import ArgumentError
+
+
+def check_noise_std(value: Any) -> float:
+    """The RL feature noise std: a finite number >= 0."""
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if not ok or value < 0:
+        raise ArgumentError("PolicyFeatures", "noise_std", value, "must be a finite number >= 0")
+    return float(value)
+
+
+class PolicyFeatures(nn.Module):
+    """Observations (..., D) -> the k chosen stack outputs, standardized, (..., k).
+
+    ``noise_std`` > 0 adds Gaussian noise (in units of the standardized features) drawn from
+    ``self.generator`` when set; the RL phase reseeds it per generation so a resumed run
+    draws the same noise.
+    """
+
+    def __init__(
+        self, stack: nn.Module, index: Tensor, mean: Tensor, std: Tensor, noise_std: float = 0.0
+    ) -> None:
+        super().__init__()
+        self.stack = stack
+        self.register_buffer("index", index.long().clone())
+        self.register_buffer("mean", mean.clone())
+        self.register_buffer("std", std.clone())
+        self.noise_std = check_noise_std(noise_std)
+        self.generator: torch.Generator | None = None
+
+    @property
+    def out_features(self) -> int:
+        return int(self.index.numel())
+
+    def forward(self, x: Tensor) -> Tensor:
+        y = self.stack(x)
+        y = (y.index_select(-1, self.index) - self.mean) / self.std
+        if self.noise_std > 0:
+            noise = torch.randn(y.shape, generator=self.generator, device=y.device, dtype=y.dtype)
+            y = y + self.noise_std * noise
+        return y
+
+    def selection_state(self) -> dict[str, Tensor]:
+        """The selection and standardization buffers (CPU), what a checkpoint keeps besides
+        the stack's state_dict."""
+        return {"index": self.index.cpu(), "mean": self.mean.cpu(), "std": self.std.cpu()}
+
+
+def standardization(y: Tensor, enabled: bool, eps: float = 1e-8) -> tuple[Tensor, Tensor]:
+    """Per-column mean and std of ``y`` (..., T, K) (ddof 0); constant columns get std 1."""
+    if not enabled:
+        zeros = torch.zeros(y.shape[-1], dtype=y.dtype, device=y.device)
+        return zeros, torch.ones_like(zeros)
+    flat = y.reshape(-1, y.shape[-1]).double()
+    mean, std = flat.mean(0), flat.std(0, correction=0)
+    std = torch.where(std > eps, std, torch.ones_like(std))
+    return mean.to(y.dtype), std.to(y.dtype)

@@ -1,0 +1,292 @@
+"""The typed config schema: one dataclass per config group, registered in Hydra's ConfigStore.
+
+OmegaConf checks types and enums against these dataclasses while Hydra composes the config,
+so ``rl.runs=abc`` or ``features.source=pixels`` fails at once naming the dotted key.
+``check_keys`` refuses keys the schema does not know (``+rl.episode=5``: Hydra adds such a
+key to a structured node without complaint). Value ranges stay with the code that owns
+them: the env params dataclasses, the walks, the layers, the optimizers, and the
+``__post_init__`` of the settings dataclasses below, which are the typed objects the phases
+get (``OmegaConf.to_object`` builds them; see ``build.py``).
+
+Task schemas are generated from the task's params dataclass (every params field, optional,
+null = the params default), so a new task needs no second list of its keys. Stack schemas
+are generated from the factory's signature (like hydra-zen's ``builds``).
+
+The YAML files under ``conf/`` name their schema first in their defaults list
+(``task/pong.yaml``: ``defaults: [pong_schema, _self_]``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import math
+import typing
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any, Optional
+
+from hydra.core.config_store import ConfigStore
+
+from torch_sfa.errors import ArgumentError
+
+
+def _check_int(owner: str, name: str, value: Any, low: int, optional: bool = False) -> None:
+    if value is None and optional:
+        return
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ArgumentError(owner, name, value, f"must be an integer >= {low}")
+
+
+def _check_number(owner: str, name: str, value: Any, *, zero: bool = True) -> None:
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if not ok or value < 0 or (value == 0 and not zero):
+        raise ArgumentError(owner, name, value, "must be a finite number " + (">= 0" if zero else "> 0"))
+
+
+# ------------------------------------------------------------------------------ task
+@dataclass
+class WalkConfig:
+    """The SFA phase's random walk (``torch_sfa.envs.RandomWalk`` settings; null: its
+    defaults) and, on Pong, ``AimedWalk``'s share of aimed approaches."""
+
+    rate: Optional[float] = None
+    noise: Optional[float] = None
+    retarget_prob: Optional[float] = None
+    aim_prob: Optional[float] = None
+    aim_spread: Optional[float] = None
+
+
+#: task keys that are not params fields of the environment
+TASK_KEYS = ("name", "time_frame", "walk")
+
+
+def _optional(hint: Any) -> Any:
+    """``int`` / ``int | None`` -> ``Optional[int]`` (OmegaConf wants typing's Optional)."""
+    args = typing.get_args(hint)
+    if args and type(None) in args:
+        (hint,) = [a for a in args if a is not type(None)]
+    return Optional[hint]  # noqa: UP007 (OmegaConf)
+
+
+def task_schema(name: str, params_type: type) -> type:
+    """The schema of task ``name``: every field of ``params_type`` (null = its default),
+    plus ``name``, ``time_frame`` and ``walk``."""
+    hints = typing.get_type_hints(params_type)
+    fields: list[tuple[str, Any, Any]] = [("name", str, field(default=name))]
+    fields += [("time_frame", bool, field(default=False))]
+    fields += [("walk", WalkConfig, field(default_factory=WalkConfig))]
+    for f in dataclasses.fields(params_type):
+        fields.append((f.name, _optional(hints[f.name]), field(default=None)))
+    doc = f"Task ``{name}``: {params_type.__name__} fields (null = default), time frame, walk."
+    return dataclasses.make_dataclass(
+        f"{params_type.__name__.removesuffix('Params')}TaskConfig",
+        fields,
+        namespace={"__doc__": doc, "__module__": __name__},
+    )
+
+
+# -------------------------------------------------------------------------- features
+class Source(str, Enum):
+    """What the feature pipeline reads."""
+
+    frames = "frames"
+    driving_force = "driving_force"
+
+
+class Select(str, Enum):
+    """Which k outputs the policy gets."""
+
+    slowest = "slowest"  # the k with the smallest eta
+    first = "first"  # the first k outputs
+
+
+@dataclass
+class FeaturesConfig:
+    """The policy features: a fitted stack (or none), then k standardized outputs.
+
+    ``k``: an integer >= 1, ``auto`` (outputs slower than the slowest non-constant input,
+    thesis section 4.1) or ``all`` (OmegaConf has no unions: checked in ``__post_init__``).
+    ``stack``: null, or a stack schema with ``_target_`` (built with the derived seed).
+    """
+
+    name: str = "custom"
+    source: Source = Source.frames
+    k: Any = 8
+    select: Select = Select.slowest
+    standardize: bool = True
+    rl_noise_std: float = 0.0
+    stack: Any = None
+
+    def __post_init__(self) -> None:
+        k = self.k
+        if not (k in ("auto", "all") or (isinstance(k, int) and not isinstance(k, bool) and k >= 1)):
+            raise ArgumentError("features", "k", k, "must be an integer >= 1, auto or all")
+        _check_number("features", "rl_noise_std", self.rl_noise_std)
+
+
+def builds(factory: Any, *, exclude: tuple[str, ...] = ("seed",)) -> type:
+    """A schema of ``factory``'s keyword arguments (null = the factory's default) with its
+    ``_target_``: what hydra-zen's ``builds(populate_full_signature=True)`` gives."""
+    hints = typing.get_type_hints(factory)
+    fields: list[tuple[str, Any, Any]] = [
+        ("_target_", str, field(default=f"{factory.__module__}.{factory.__qualname__}"))
+    ]
+    for p in inspect.signature(factory).parameters.values():
+        if p.name in exclude or p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
+            continue
+        hint = hints.get(p.name, Any)
+        if typing.get_origin(hint) in (typing.Union, getattr(__import__("types"), "UnionType")):
+            args = [a for a in typing.get_args(hint) if a is not type(None)]
+            hint = args[0] if len(args) == 1 and args[0] in (int, float, bool, str) else Any
+        fields.append((p.name, Optional[hint] if hint is not Any else Any, field(default=None)))
+    name = "".join(w.title() for w in factory.__name__.split("_")) + "Config"
+    doc = f"Arguments of ``{factory.__module__}.{factory.__name__}`` (null = its default)."
+    return dataclasses.make_dataclass(
+        name, fields, namespace={"__doc__": doc, "__module__": __name__}
+    )
+
+
+# ------------------------------------------------------------------------- optimizer
+@dataclass
+class FEMConfig:
+    """``torch_sfa.optim.FEM(center, std, seed=..., **settings)``; null: FEM's default."""
+
+    _target_: str = "torch_sfa.optim.FEM"
+    std: Optional[float] = None
+    inflation: Optional[float] = None
+    min_std: Optional[float] = None
+    window: Optional[int] = None
+    forget: Optional[float] = None
+    cov_forget: Optional[float] = None
+    top_fraction: Optional[float] = None
+    warmup: Optional[int] = None
+    diagonal: Optional[bool] = None
+
+
+@dataclass
+class HillClimberConfig:
+    """``torch_sfa.optim.HillClimber(center, std, temperature, seed=...)``."""
+
+    _target_: str = "torch_sfa.optim.HillClimber"
+    std: Optional[float] = None
+    temperature: Optional[float] = None
+
+
+# -------------------------------------------------------------------- phase settings
+@dataclass
+class CollectConfig:
+    """SFA-phase data: ``frames`` in total from ``envs`` independent random walks."""
+
+    frames: int = 96000
+    envs: int = 64
+
+    def __post_init__(self) -> None:
+        _check_int("collect", "envs", self.envs, 1)
+        _check_int("collect", "frames", self.frames, 1)
+        if self.frames // self.envs < 2:
+            raise ArgumentError(
+                "collect", "frames", self.frames, f"gives < 2 frames per env (envs={self.envs})"
+            )
+
+
+@dataclass
+class AnalysisConfig:
+    """The correlation analysis: fresh random-walk data of ``frames`` frames."""
+
+    frames: int = 32000
+
+    def __post_init__(self) -> None:
+        _check_int("analysis", "frames", self.frames, 1)
+
+
+@dataclass
+class RlConfig:
+    """The RL phase: ``runs`` searches of ``episodes`` episodes; each generation every search
+    plays ``popsize`` x ``episodes_per_sample`` episodes (a multiple of ``episodes``)."""
+
+    runs: int = 10
+    episodes: int = 500
+    popsize: int = 10
+    episodes_per_sample: int = 1
+    bias: bool = True
+    max_steps: Optional[int] = None
+    checkpoint_every: int = 5
+    stop_after_episodes: Optional[int] = None
+
+    def __post_init__(self) -> None:
+        for key in ("runs", "episodes", "popsize", "episodes_per_sample", "checkpoint_every"):
+            _check_int("rl", key, getattr(self, key), 1)
+        _check_int("rl", "max_steps", self.max_steps, 1, optional=True)
+        _check_int("rl", "stop_after_episodes", self.stop_after_episodes, 1, optional=True)
+        if self.episodes % self.episodes_per_generation:
+            raise ArgumentError(
+                "rl",
+                "episodes",
+                self.episodes,
+                f"must be a multiple of rl.popsize x rl.episodes_per_sample = "
+                f"{self.episodes_per_generation} (each generation plays that many per run)",
+            )
+
+    @property
+    def episodes_per_generation(self) -> int:
+        """Episodes each search plays per generation: ``popsize x episodes_per_sample``."""
+        return self.popsize * self.episodes_per_sample
+
+    @property
+    def generations(self) -> int:
+        return self.episodes // self.episodes_per_generation
+
+
+@dataclass
+class LoggingConfig:
+    """TensorBoard frames, terminal progress bars and PNG figures."""
+
+    frames: int = 16
+    progress: bool = True
+    figures: bool = True
+
+    def __post_init__(self) -> None:
+        _check_int("logging", "frames", self.frames, 0)
+
+
+@dataclass
+class PathsConfig:
+    outputs: str = "outputs"
+    output_dir: Optional[str] = None
+
+
+@dataclass
+class Config:
+    """The whole experiment (``conf/config.yaml`` fills it). ``resume``: false, true or a
+    path; ``threads``: auto or an int (OmegaConf has no unions: checked in ``build``)."""
+
+    task: Any = None
+    features: Any = None
+    optimizer: Any = None
+    seed: int = 0
+    device: str = "auto"
+    resume: Any = False
+    threads: Any = "auto"
+    step_threads: Optional[int] = 1
+    collect: CollectConfig = field(default_factory=CollectConfig)
+    analysis: AnalysisConfig = field(default_factory=AnalysisConfig)
+    rl: RlConfig = field(default_factory=RlConfig)
+    logging: LoggingConfig = field(default_factory=LoggingConfig)
+    paths: PathsConfig = field(default_factory=PathsConfig)
+
+
+def register_configs() -> None:
+    """Store the schemas in Hydra's ConfigStore (idempotent; train.py imports this)."""
+    from torch_sfa import stacks
+    from torch_sfa.envs import registry
+
+    cs = ConfigStore.instance()
+    cs.store(name="config_schema", node=Config)
+    for name, dynamics in registry.TASKS.items():
+        cs.store(group="task", name=f"{name}_schema", node=task_schema(name, dynamics.params_type))
+    cs.store(group="features", name="features_schema", node=FeaturesConfig)
+    for factory in (stacks.sfa_stack, stacks.pca_stack, stacks.pca_ica_stack):
+        cs.store(group="stack", name=f"{factory.__name__}_schema", node=builds(factory))
+    cs.store(group="optimizer", name="fem_schema", node=FEMConfig)
+    cs.store(group="optimizer", name="hill_climber_schema", node=HillClimberConfig)
