@@ -23,7 +23,7 @@ import numpy as np
 import torch
 from PIL import Image, ImageDraw
 
-from torch_sfa.envs import CartPole, Pong
+from torch_sfa.envs import CartPole, Pong, VectorEnv
 
 
 def sync(device: torch.device) -> None:
@@ -46,7 +46,7 @@ def median_time(
     return statistics.median(times)
 
 
-def pillow_pong(df: np.ndarray, env: Pong) -> np.ndarray:
+def pillow_pong(df: np.ndarray, env: VectorEnv) -> np.ndarray:
     """One Pong frame the thesis way: PIL drawing at 4x, box-filter downsampling."""
     p = env.params
     n = p.image_size
@@ -66,7 +66,7 @@ def pillow_pong(df: np.ndarray, env: Pong) -> np.ndarray:
     return np.asarray(img.resize((n, n), Image.BOX), dtype=np.float32) / 255.0
 
 
-def pillow_cartpole(df: np.ndarray, env: CartPole) -> np.ndarray:
+def pillow_cartpole(df: np.ndarray, env: VectorEnv) -> np.ndarray:
     """One cart-pole frame the thesis way."""
     p = env.params
     w, h = 4 * p.width, 4 * p.height

@@ -121,16 +121,16 @@ def main() -> None:
     with torch.no_grad():
         for _ in range(args.loop_steps):
             t = time.perf_counter()
-            df = Pong._driving_force(state)[0].double().numpy()
+            df = one.dynamics.driving_force(state)[0].double().numpy()
             img = pillow_pong(df, one)
             t1 = time.perf_counter()
             y = stack(torch.from_numpy(img.reshape(1, -1)))[:, :k]
             t2 = time.perf_counter()
             a = policy(w, y)
             t3 = time.perf_counter()
-            state, _, term, trunc = Pong._step_state(state, a, p)
+            state, _, term, trunc = one.dynamics.step(state, a, p)
             if bool(term | trunc):
-                state = Pong._reset_state(p, 1, one.generator, one.device, one.dtype)
+                state = one.dynamics.reset(p, 1, one.generator, one.device, one.dtype)
             t4 = time.perf_counter()
             lt["pillow"] += t1 - t
             lt["stack"] += t2 - t1

@@ -173,6 +173,6 @@ def test_cpu_and_cuda_agree():
             cpu.step(torch.rand(64) * 2 - 1)
         s = cpu.state
         moved = type(s)(**{k: v.cuda() for k, v in s.__dict__.items()})
-        a = type(cpu)._render(s, cpu.params)
-        b = type(cpu)._render(moved, cpu.params).cpu()
+        a = cpu.dynamics.render(s, cpu.params)
+        b = cpu.dynamics.render(moved, cpu.params).cpu()
         torch.testing.assert_close(a, b, atol=1e-5, rtol=0)

@@ -1,28 +1,40 @@
-"""Batched Pong and cart-pole with anti-aliased torch renderers (issue 3).
+"""Batched Pong and cart-pole with anti-aliased torch renderers.
 
-Gymnasium-style vector environments whose observations are rendered frames; the
-state is a dataclass of ``(B,)`` tensors, physics and rendering are pure functions
-(``pong.step_state``, ``pong.render``, ...), randomness comes from an explicit
-``torch.Generator``. ``collect`` records the sequences the SFA phase fits on.
+A task is a ``Dynamics``: a params dataclass plus pure functions on a state dataclass of
+``(B,)`` tensors (``pong.step_state``, ``pong.render``, ...), gymnax style. One
+``VectorEnv`` drives any of them with the Gymnasium vector API; randomness comes from an
+explicit ``torch.Generator``. ``Pong(...)``/``CartPole(...)`` and ``make_env(name, ...)``
+(the task registry, ``TASKS``) build one. ``collect`` records the sequences the SFA phase
+fits on.
 """
 
 from .aimed_walk import AimedWalk
-from .base import VectorEnv
-from .cartpole import CartPole, CartPoleState
+from .base import ENV_OPTIONS, VectorEnv
+from .cartpole import CARTPOLE, CartPole, CartPoleState
 from .collect import Collected, RandomWalk, collect
+from .dynamics import Dynamics
 from .params import CartPoleParams, PongParams
-from .pong import Pong, PongState
+from .pong import PONG, Pong, PongState
+from .registry import TASKS, get_dynamics, make_env, task_names
 
 __all__ = [
+    "CARTPOLE",
+    "ENV_OPTIONS",
+    "PONG",
+    "TASKS",
     "AimedWalk",
     "CartPole",
     "CartPoleParams",
     "CartPoleState",
     "Collected",
+    "Dynamics",
     "Pong",
     "PongParams",
     "PongState",
     "RandomWalk",
     "VectorEnv",
     "collect",
+    "get_dynamics",
+    "make_env",
+    "task_names",
 ]

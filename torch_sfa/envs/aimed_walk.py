@@ -18,8 +18,12 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from .collect import RandomWalk, seeded_generator
-from .pong import Pong, intercept_y
+from torch_sfa.seeding import seeded_generator
+
+from .base import VectorEnv
+from .checks import check_number
+from .collect import RandomWalk
+from .pong import PONG, intercept_y
 
 
 class AimedWalk:
@@ -42,11 +46,8 @@ class AimedWalk:
         aim_spread: float = 10.0,
         seed: int | None = None,
     ) -> None:
-        if not (0 <= aim_prob <= 1) or not aim_spread >= 0:
-            raise ValueError(
-                "AimedWalk: need 0 <= aim_prob <= 1 and aim_spread >= 0, "
-                f"got aim_prob={aim_prob}, aim_spread={aim_spread}"
-            )
+        check_number("AimedWalk", "aim_prob", aim_prob, maximum=1.0)
+        check_number("AimedWalk", "aim_spread", aim_spread)
         self.walk, self.aim_prob, self.aim_spread, self.seed = walk, aim_prob, aim_spread, seed
         self.generator: torch.Generator | None = None
         self.aiming: Tensor | None = None
@@ -60,9 +61,11 @@ class AimedWalk:
         self.offset = torch.zeros(num_envs, device=device, dtype=dtype)
         self.was_approaching = torch.zeros(num_envs, device=device, dtype=torch.bool)
 
-    def __call__(self, obs: Tensor, env: Pong) -> Tensor:
-        if not isinstance(env, Pong):
-            raise TypeError(f"AimedWalk: aims at Pong's ball, got a {type(env).__name__}")
+    def __call__(self, obs: Tensor, env: VectorEnv) -> Tensor:
+        dynamics = getattr(env, "dynamics", None)
+        if dynamics is not PONG:
+            got = getattr(dynamics, "name", type(env).__name__)
+            raise TypeError(f"AimedWalk: aims at Pong's ball (env.dynamics is PONG), got {got}")
         action = self.walk(obs, env)
         b, device, dtype = env.num_envs, env.device, env.dtype
         if self.aiming is None or self.aiming.shape[0] != b or self.aiming.device != device:

@@ -1,49 +1,27 @@
-"""The batched vector-environment wrapper shared by Pong and cart-pole.
+"""``VectorEnv``: the Gymnasium-style batched environment that drives any ``Dynamics``.
 
-An environment is a params dataclass plus four pure functions (gymnax style):
-``reset_state(params, n, generator, device, dtype)``, ``step_state(state, action,
-params) -> (state, reward, terminated, truncated)``, ``render(state, params)`` and
-``driving_force(state)``. ``VectorEnv`` adds the Gymnasium vector API around them:
-the generator, same-step auto-reset, the ``active`` mask, the time frame and input
-checks.
+A task is a ``Dynamics`` (``dynamics.py``: params type plus pure functions, gymnax
+style); ``VectorEnv`` adds what every task shares: the generator, same-step auto-reset,
+the ``active`` mask, the time frame, the frame-buffer ring and the input checks. There is
+one env class; ``Pong(...)`` and ``CartPole(...)`` are constructors returning one.
 """
 
 from __future__ import annotations
 
-import dataclasses
+import inspect
 from typing import Any
 
 import torch
 from torch import Tensor
 
+from torch_sfa.seeding import seeded_generator
 
-def where_state(mask: Tensor, a: Any, b: Any) -> Any:
-    """Field-wise ``torch.where(mask, a, b)`` for state dataclasses of ``(B,)`` tensors."""
-    out = {}
-    for f in dataclasses.fields(a):
-        x, y = getattr(a, f.name), getattr(b, f.name)
-        m = mask.view(-1, *([1] * (x.dim() - 1)))
-        out[f.name] = torch.where(m, x, y)
-    return type(a)(**out)
-
-
-def take_state(state: Any, idx: Tensor) -> Any:
-    """The sub-batch ``idx`` of a state dataclass of ``(B,)`` tensors."""
-    return type(state)(**{f.name: getattr(state, f.name)[idx] for f in dataclasses.fields(state)})
-
-
-def put_state(state: Any, idx: Tensor, sub: Any) -> Any:
-    """A copy of ``state`` with the rows ``idx`` replaced by the sub-batch ``sub``."""
-    out = {}
-    for f in dataclasses.fields(state):
-        x = getattr(state, f.name).clone()
-        x[idx] = getattr(sub, f.name)
-        out[f.name] = x
-    return type(state)(**out)
+from .checks import check_action, check_active, check_dtype, check_int
+from .dynamics import Dynamics, put_state, take_state, where_state
 
 
 class VectorEnv:
-    """Gymnasium-style batched environment; subclasses set the pure functions.
+    """``num_envs`` environments of one task, stepped together.
 
     ``reset(seed) -> (obs, info)`` and ``step(action, active=None) -> (obs, reward,
     terminated, truncated, info)``. Observations are frames in ``[0, 1]``:
@@ -52,25 +30,18 @@ class VectorEnv:
     frame of the last episode leaks in). ``info["episode_starts"]`` ``(B,)`` marks the
     environments whose ``obs`` is the first frame of an episode.
 
-    ``reuse_buffers=True`` renders into a ring of three preallocated frame buffers
-    instead of fresh tensors (large fresh tensors cost page faults, about as much as
-    the drawing): a returned ``obs`` then stays valid only for the next two steps, so
+    ``params=None`` means the defaults of ``dynamics.params_type``. ``seed=None`` draws
+    fresh entropy. ``reuse_buffers=True`` renders into a ring of three preallocated frame
+    buffers instead of fresh tensors (large fresh tensors cost page faults, about as much
+    as the drawing): a returned ``obs`` then stays valid only for the next two steps, so
     copy it to keep it (``collect`` does).
     """
 
-    name = "VectorEnv"
-    driving_force_names: tuple[str, ...] = ()
-
-    # pure functions, set by subclasses (staticmethod)
-    _reset_state: Any
-    _step_state: Any
-    _render: Any
-    _driving_force: Any
-
     def __init__(
         self,
-        num_envs: int,
+        dynamics: Dynamics,
         params: Any,
+        num_envs: int,
         *,
         time_frame: bool = False,
         device: torch.device | str | None = None,
@@ -78,21 +49,15 @@ class VectorEnv:
         dtype: torch.dtype = torch.float32,
         reuse_buffers: bool = False,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
-            raise ValueError(f"{self.name}: num_envs must be an integer >= 1, got {num_envs!r}")
-        if dtype not in (torch.float16, torch.bfloat16, torch.float32, torch.float64):
-            raise ValueError(f"{self.name}: dtype must be a floating dtype, got {dtype}")
-        self.num_envs = num_envs
-        self.params = params
+        if not isinstance(dynamics, Dynamics):
+            raise TypeError(f"VectorEnv: dynamics must be a Dynamics, got {type(dynamics)}")
+        self.dynamics = dynamics
+        self.params = dynamics.make_params(params)
+        self.num_envs = check_int(self.name, "num_envs", num_envs, 1)
+        self.dtype = check_dtype(self.name, dtype)
         self.time_frame = bool(time_frame)
         self.device = torch.device(device) if device is not None else torch.device("cpu")
-        self.dtype = dtype
-        self.generator = torch.Generator(device=self.device)
-        self._seed = seed
-        if seed is None:
-            self.generator.seed()
-        else:
-            self.generator.manual_seed(int(seed))
+        self.generator = seeded_generator(seed, self.device)
         self.reuse_buffers = bool(reuse_buffers)
         self._buffers: list[Tensor] = []
         self._next_buffer = 0
@@ -100,10 +65,30 @@ class VectorEnv:
         self._frame: Tensor | None = None
         self._prev: Tensor | None = None
 
+    @classmethod
+    def build(
+        cls, dynamics: Dynamics, num_envs: int, params: Any = None, **kwargs: Any
+    ) -> VectorEnv:
+        """A ``VectorEnv`` from keywords: its own options (``time_frame``, ``device``, ``seed``,
+        ``dtype``, ``reuse_buffers``) by name, every other keyword a params field
+        (``image_size=20``), which ``params=`` excludes (``Dynamics.make_params``)."""
+        options = {k: kwargs.pop(k) for k in ENV_OPTIONS if k in kwargs}
+        return cls(dynamics, dynamics.make_params(params, **kwargs), num_envs, **options)
+
     # ----------------------------------------------------------------- properties
     @property
+    def name(self) -> str:
+        """The task's display name (``"Pong"``), used in messages."""
+        return self.dynamics.name
+
+    @property
+    def driving_force_names(self) -> tuple[str, ...]:
+        return self.dynamics.driving_force_names
+
+    @property
     def frame_shape(self) -> tuple[int, int]:
-        raise NotImplementedError
+        """``(H, W)`` of one rendered frame."""
+        return self.dynamics.frame_shape(self.params)
 
     @property
     def observation_shape(self) -> tuple[int, ...]:
@@ -120,12 +105,12 @@ class VectorEnv:
     def driving_force(self) -> Tensor:
         """``(B, F)`` driving force of the current state (names in ``driving_force_names``)."""
         self._require_reset()
-        return self._driving_force(self._state)
+        return self.dynamics.driving_force(self._state)
 
     def render(self) -> Tensor:
         """``(B, H, W)`` frame of the current state."""
         self._require_reset()
-        return self._render(self._state, self.params)
+        return self.dynamics.render(self._state, self.params)
 
     # -------------------------------------------------------------------- API
     @torch.no_grad()
@@ -133,9 +118,7 @@ class VectorEnv:
         """Start a new episode in every environment; ``seed`` reseeds the generator."""
         if seed is not None:
             self.generator.manual_seed(int(seed))
-        self._state = self._reset_state(
-            self.params, self.num_envs, self.generator, self.device, self.dtype
-        )
+        self._state = self._fresh(self.num_envs)
         self._frame = self._draw(self._state)
         self._prev = self._frame
         starts = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
@@ -155,18 +138,16 @@ class VectorEnv:
         belong to the step that ended it.
         """
         self._require_reset()
-        action = self._check_action(action)
-        active = self._check_active(active)
+        owner = f"{self.name}.step"
+        action = check_action(owner, action, self.num_envs, self.device, self.dtype)
+        active = check_active(owner, active, self.num_envs, self.device)
         if active is not None and not bool(active.all()):
             return self._step_active(action, active)
-        state, reward, terminated, truncated = self._step_state(self._state, action, self.params)
+        state, reward, terminated, truncated = self.dynamics.step(self._state, action, self.params)
         done = terminated | truncated
         any_done = bool(done.any())
         if any_done:
-            fresh = self._reset_state(
-                self.params, self.num_envs, self.generator, self.device, self.dtype
-            )
-            state = where_state(done, fresh, state)
+            state = where_state(done, self._fresh(self.num_envs), state)
         self._state = state
         frame = self._draw(state)
         if self.time_frame:
@@ -182,15 +163,12 @@ class VectorEnv:
         """``step`` of the active environments only: the frozen ones cost nothing but a copy
         (a rollout whose episodes end at different times shrinks as they finish)."""
         idx = active.nonzero().squeeze(1)
-        sub, r, te, tr = self._step_state(take_state(self._state, idx), action[idx], self.params)
+        sub, r, te, tr = self.dynamics.step(take_state(self._state, idx), action[idx], self.params)
         done = te | tr
         if bool(done.any()):
-            fresh = self._reset_state(
-                self.params, idx.numel(), self.generator, self.device, self.dtype
-            )
-            sub = where_state(done, fresh, sub)
+            sub = where_state(done, self._fresh(idx.numel()), sub)
         self._state = put_state(self._state, idx, sub)
-        frame_sub = self._render(sub, self.params)
+        frame_sub = self.dynamics.render(sub, self.params)
         if self.time_frame:
             prev = self._prev.clone()
             prev[idx] = torch.where(done[:, None, None], frame_sub, self._frame[idx])
@@ -211,16 +189,19 @@ class VectorEnv:
         )
 
     # ---------------------------------------------------------------- helpers
+    def _fresh(self, n: int) -> Any:
+        return self.dynamics.reset(self.params, n, self.generator, self.device, self.dtype)
+
     def _draw(self, state: Any) -> Tensor:
         if not self.reuse_buffers:
-            return self._render(state, self.params)
+            return self.dynamics.render(state, self.params)
         if not self._buffers:
             shape = (self.num_envs, *self.frame_shape)
             opts = {"device": self.device, "dtype": self.dtype}
             self._buffers = [torch.empty(shape, **opts) for _ in range(3)]
         buf = self._buffers[self._next_buffer]
         self._next_buffer = (self._next_buffer + 1) % len(self._buffers)
-        return self._render(state, self.params, out=buf)
+        return self.dynamics.render(state, self.params, out=buf)
 
     def _obs(self) -> Tensor:
         if self.time_frame:
@@ -231,41 +212,16 @@ class VectorEnv:
         if self._state is None:
             raise RuntimeError(f"{self.name}: call reset() before step() or reading the state")
 
-    def _check_action(self, action: Any) -> Tensor:
-        b = self.num_envs
-        action = torch.as_tensor(action, device=self.device)
-        if action.dim() == 2 and action.shape[1] == 1:
-            action = action[:, 0]
-        if tuple(action.shape) != (b,):
-            raise ValueError(
-                f"{self.name}.step: action must have shape ({b},) (one float per env), "
-                f"got {tuple(action.shape)}"
-            )
-        if not (action.is_floating_point() or action.dtype in (torch.int32, torch.int64)):
-            raise ValueError(f"{self.name}.step: action must be numeric, got {action.dtype}")
-        action = action.to(self.dtype)
-        bad = ~torch.isfinite(action)
-        if bool(bad.any()):
-            idx = int(bad.nonzero()[0, 0])
-            raise ValueError(
-                f"{self.name}.step: action is not finite (NaN or inf) for env {idx}: "
-                f"{action[idx].item()}"
-            )
-        return action
-
-    def _check_active(self, active: Any) -> Tensor | None:
-        if active is None:
-            return None
-        active = torch.as_tensor(active, device=self.device)
-        if tuple(active.shape) != (self.num_envs,) or active.dtype != torch.bool:
-            raise ValueError(
-                f"{self.name}.step: active must be a bool tensor of shape ({self.num_envs},), "
-                f"got {active.dtype} {tuple(active.shape)}"
-            )
-        return active
-
     def __repr__(self) -> str:
         return (
-            f"{self.name}(num_envs={self.num_envs}, params={self.params}, "
+            f"VectorEnv({self.name}, params={self.params}, num_envs={self.num_envs}, "
             f"time_frame={self.time_frame}, device={self.device})"
         )
+
+
+#: The keywords of ``VectorEnv`` that are not params fields (``VectorEnv.build`` splits on them).
+ENV_OPTIONS = tuple(
+    p.name
+    for p in inspect.signature(VectorEnv.__init__).parameters.values()
+    if p.kind is p.KEYWORD_ONLY
+)

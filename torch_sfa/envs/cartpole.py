@@ -20,11 +20,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 from torch import Tensor
 
 from .base import VectorEnv
+from .dynamics import Dynamics
 from .params import CartPoleParams
 from .raster import interval_coverage, rotated_rect_strips, strip_coverage
 
@@ -165,50 +167,41 @@ def render(state: CartPoleState, params: CartPoleParams, out: Tensor | None = No
     return frames
 
 
-class CartPole(VectorEnv):
-    """Batched cart-pole with rendered frames as observations.
+def frame_shape(params: CartPoleParams) -> tuple[int, int]:
+    """``(height, width)`` of a frame."""
+    return (params.height, params.width)
 
-    ``CartPole(num_envs, width=50, height=10, *, max_steps=1000, time_frame=False,
-    device=None, seed=None, dtype=torch.float32, reuse_buffers=False,
-    **more CartPoleParams fields)`` or
-    ``CartPole(num_envs, params=CartPoleParams(...))``. Action: ``(B,)`` floats, force
-    ``max_force * clamp(a, -1, 1)`` newtons (positive pushes to +x).
+
+CARTPOLE = Dynamics(
+    name="CartPole",
+    params_type=CartPoleParams,
+    reset=reset_state,
+    step=step_state,
+    render=render,
+    driving_force=driving_force,
+    frame_shape=frame_shape,
+    driving_force_names=DRIVING_FORCE_NAMES,
+)
+
+
+def CartPole(
+    num_envs: int,
+    width: int | None = None,
+    height: int | None = None,
+    *,
+    params: CartPoleParams | None = None,
+    **kwargs: Any,
+) -> VectorEnv:
+    """A ``VectorEnv`` of batched cart-pole with rendered frames as observations.
+
+    ``CartPole(num_envs, width, height, **more CartPoleParams fields, **options)`` or
+    ``CartPole(num_envs, params=CartPoleParams(...), **options)``, where ``options`` are
+    the ``VectorEnv`` keywords (``time_frame``, ``device``, ``seed``, ``dtype``,
+    ``reuse_buffers``). Unset fields take the ``CartPoleParams`` defaults; a field given
+    next to ``params`` is an error. (A function named like the class it used to be.)
+    Action: ``(B,)`` floats, force ``max_force * clamp(a, -1, 1)`` newtons (positive
+    pushes to +x).
     """
-
-    name = "CartPole"
-    driving_force_names = DRIVING_FORCE_NAMES
-    _reset_state = staticmethod(reset_state)
-    _step_state = staticmethod(step_state)
-    _render = staticmethod(render)
-    _driving_force = staticmethod(driving_force)
-
-    def __init__(
-        self,
-        num_envs: int,
-        width: int = 50,
-        height: int = 10,
-        *,
-        max_steps: int = 1000,
-        time_frame: bool = False,
-        device: torch.device | str | None = None,
-        seed: int | None = None,
-        dtype: torch.dtype = torch.float32,
-        reuse_buffers: bool = False,
-        params: CartPoleParams | None = None,
-        **more: float,
-    ) -> None:
-        if params is None:
-            params = CartPoleParams(width=width, height=height, max_steps=max_steps, **more)
-        super().__init__(
-            num_envs,
-            params,
-            time_frame=time_frame,
-            device=device,
-            seed=seed,
-            dtype=dtype,
-            reuse_buffers=reuse_buffers,
-        )
-
-    @property
-    def frame_shape(self) -> tuple[int, int]:
-        return (self.params.height, self.params.width)
+    given = {"width": width, "height": height}
+    fields = {k: v for k, v in given.items() if v is not None}
+    return VectorEnv.build(CARTPOLE, num_envs, params, **fields, **kwargs)

@@ -14,19 +14,12 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
+from torch_sfa.seeding import seeded_generator
+
 from .base import VectorEnv
+from .checks import check_int, check_number
 
 Policy = Callable[[Tensor, VectorEnv], Tensor]
-
-
-def seeded_generator(seed: int | None, device: torch.device) -> torch.Generator:
-    """A generator on ``device``: seeded with ``seed``, or from fresh entropy if None."""
-    generator = torch.Generator(device=device)
-    if seed is None:
-        generator.seed()
-    else:
-        generator.manual_seed(seed)
-    return generator
 
 
 class RandomWalk:
@@ -50,11 +43,9 @@ class RandomWalk:
         retarget_prob: float = 0.05,
         seed: int | None = None,
     ) -> None:
-        if not (0 < rate <= 1) or noise < 0 or not (0 <= retarget_prob <= 1):
-            raise ValueError(
-                "RandomWalk: need 0 < rate <= 1, noise >= 0 and 0 <= retarget_prob <= 1, "
-                f"got rate={rate}, noise={noise}, retarget_prob={retarget_prob}"
-            )
+        check_number("RandomWalk", "rate", rate, positive=True, maximum=1.0)
+        check_number("RandomWalk", "noise", noise)
+        check_number("RandomWalk", "retarget_prob", retarget_prob, maximum=1.0)
         self.rate, self.noise, self.retarget_prob = rate, noise, retarget_prob
         self.seed = seed
         self.generator: torch.Generator | None = None
@@ -113,8 +104,7 @@ def collect(
     ``policy=None`` uses ``RandomWalk(seed=...)``, seeded from ``seed`` (``seed + 1``)
     so that a seeded collection repeats exactly.
     """
-    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
-        raise ValueError(f"collect: steps must be an integer >= 1, got {steps!r}")
+    check_int("collect", "steps", steps, 1)
     if policy is None:
         policy = RandomWalk(seed=None if seed is None else seed + 1)
     b, dev = env.num_envs, env.device

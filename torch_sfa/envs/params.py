@@ -1,7 +1,8 @@
 """Parameter dataclasses for the environments (plain fields, so Hydra can fill them).
 
-Each ``__post_init__`` validates its fields and raises ``ValueError`` with the field
-name, so a bad config fails at construction rather than deep inside a step.
+Each ``__post_init__`` validates its fields and raises ``ArgumentError`` (a
+``ValueError``) naming the field, the most relevant one for a rule that ties several, so
+a bad config fails at construction rather than deep inside a step. Floats must be finite.
 """
 
 from __future__ import annotations
@@ -9,17 +10,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from torch_sfa.errors import ArgumentError
 
-def _check_int(owner: str, name: str, value: int, minimum: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ValueError(f"{owner}: {name} must be an integer >= {minimum}, got {value!r}")
-
-
-def _check_float(owner: str, name: str, value: float, *, positive: bool = False) -> None:
-    bad = not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value)
-    if bad or value < 0 or (positive and value == 0):
-        kind = "> 0" if positive else ">= 0"
-        raise ValueError(f"{owner}: {name} must be a finite number {kind}, got {value!r}")
+from .checks import check_int, check_number
 
 
 @dataclass(frozen=True)
@@ -56,28 +49,30 @@ class PongParams:
 
     def __post_init__(self) -> None:
         own = "PongParams"
-        _check_int(own, "image_size", self.image_size, 3)
-        _check_int(own, "max_steps", self.max_steps, 1)
-        _check_int(own, "max_bounces", self.max_bounces, 1)
-        _check_float(own, "paddle_speed", self.paddle_speed)
-        _check_float(own, "ball_speed", self.ball_speed, positive=True)
+        check_int(own, "image_size", self.image_size, 3)
+        check_int(own, "max_steps", self.max_steps, 1)
+        check_int(own, "max_bounces", self.max_bounces, 1)
+        check_number(own, "paddle_speed", self.paddle_speed)
+        check_number(own, "ball_speed", self.ball_speed, positive=True)
         for name in ("paddle_length", "paddle_width", "ball_radius"):
-            _check_float(own, name, getattr(self, name), positive=True)
-        _check_float(own, "wall_width", self.wall_width)
-        _check_float(own, "max_angle_deg", self.max_angle_deg)
+            check_number(own, name, getattr(self, name), positive=True)
+        check_number(own, "wall_width", self.wall_width)
+        check_number(own, "max_angle_deg", self.max_angle_deg)
         if self.max_angle_deg >= 90:
-            raise ValueError(f"{own}: max_angle_deg must be < 90, got {self.max_angle_deg}")
-        _check_int(own, "ball_strips", self.ball_strips, 1)
-        if self.paddle_length > self.field_size - 2 * self.wall_width:
-            raise ValueError(f"{own}: paddle_length {self.paddle_length} does not fit the field")
+            raise ArgumentError(own, "max_angle_deg", self.max_angle_deg, "must be < 90")
+        check_int(own, "ball_strips", self.ball_strips, 1)
+        room = self.field_size - 2 * self.wall_width
+        if self.paddle_length > room:
+            why = f"does not fit the field between the walls ({room:g} units)"
+            raise ArgumentError(own, "paddle_length", self.paddle_length, why)
         span_x = self.x_max - self.x_paddle
         span_y = self.y_max - self.y_min
         if min(span_x, span_y) <= 0:
-            raise ValueError(f"{own}: the ball (radius {self.ball_radius}) does not fit the field")
+            why = "is too large: the ball does not fit the field"
+            raise ArgumentError(own, "ball_radius", self.ball_radius, why)
         if self.ball_speed >= span_x:
-            raise ValueError(
-                f"{own}: ball_speed {self.ball_speed} must be below the court length {span_x}"
-            )
+            why = f"must be below the court length {span_x:g}"
+            raise ArgumentError(own, "ball_speed", self.ball_speed, why)
 
     @property
     def x_paddle(self) -> float:
@@ -148,11 +143,11 @@ class CartPoleParams:
 
     def __post_init__(self) -> None:
         own = "CartPoleParams"
-        _check_int(own, "width", self.width, 3)
-        _check_int(own, "height", self.height, 3)
-        _check_int(own, "max_steps", self.max_steps, 1)
+        check_int(own, "width", self.width, 3)
+        check_int(own, "height", self.height, 3)
+        check_int(own, "max_steps", self.max_steps, 1)
         if self.sub_rows is not None:
-            _check_int(own, "sub_rows", self.sub_rows, 1)
+            check_int(own, "sub_rows", self.sub_rows, 1)
         positive = (
             "pole_half_length",
             "pole_mass",
@@ -166,9 +161,9 @@ class CartPoleParams:
             "x_limit",
         )
         for name in positive:
-            _check_float(own, name, getattr(self, name), positive=True)
+            check_number(own, name, getattr(self, name), positive=True)
         for name in ("gravity", "max_force", "init_theta", "init_x", "centre_theta", "centre_x"):
-            _check_float(own, name, getattr(self, name))
+            check_number(own, name, getattr(self, name))
 
     @property
     def strips(self) -> int:

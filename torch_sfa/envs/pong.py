@@ -26,11 +26,13 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 from torch import Tensor
 
 from .base import VectorEnv
+from .dynamics import Dynamics
 from .params import PongParams
 from .raster import disc_patch, interval_coverage, paste_add
 
@@ -193,62 +195,41 @@ def render(state: PongState, params: PongParams, out: Tensor | None = None) -> T
     return paste_add(frames, values, index)
 
 
-class Pong(VectorEnv):
-    """Batched one-player Pong with rendered frames as observations.
+def frame_shape(params: PongParams) -> tuple[int, int]:
+    """``(image_size, image_size)``: the whole square field is the image."""
+    return (params.image_size, params.image_size)
 
-    ``Pong(num_envs, image_size=10, paddle_speed=15.0, *, ball_speed=10.0,
-    paddle_length=20.0, ball_radius=3.0, max_steps=1000, time_frame=False,
-    device=None, seed=None, dtype=torch.float32, reuse_buffers=False,
-    **more PongParams fields)``;
-    or ``Pong(num_envs, params=PongParams(...))``. Action: ``(B,)`` floats, paddle
-    velocity ``paddle_speed * clamp(a, -1, 1)`` units per step (positive = down).
+
+PONG = Dynamics(
+    name="Pong",
+    params_type=PongParams,
+    reset=reset_state,
+    step=step_state,
+    render=render,
+    driving_force=driving_force,
+    frame_shape=frame_shape,
+    driving_force_names=DRIVING_FORCE_NAMES,
+)
+
+
+def Pong(
+    num_envs: int,
+    image_size: int | None = None,
+    paddle_speed: float | None = None,
+    *,
+    params: PongParams | None = None,
+    **kwargs: Any,
+) -> VectorEnv:
+    """A ``VectorEnv`` of batched one-player Pong with rendered frames as observations.
+
+    ``Pong(num_envs, image_size, paddle_speed, **more PongParams fields, **options)`` or
+    ``Pong(num_envs, params=PongParams(...), **options)``, where ``options`` are the
+    ``VectorEnv`` keywords (``time_frame``, ``device``, ``seed``, ``dtype``,
+    ``reuse_buffers``). Unset fields take the ``PongParams`` defaults; a field given next
+    to ``params`` is an error. (A function named like the class it used to be.)
+    Action: ``(B,)`` floats, paddle velocity ``paddle_speed * clamp(a, -1, 1)`` units per
+    step (positive = down).
     """
-
-    name = "Pong"
-    driving_force_names = DRIVING_FORCE_NAMES
-    _reset_state = staticmethod(reset_state)
-    _step_state = staticmethod(step_state)
-    _render = staticmethod(render)
-    _driving_force = staticmethod(driving_force)
-
-    def __init__(
-        self,
-        num_envs: int,
-        image_size: int = 10,
-        paddle_speed: float = 15.0,
-        *,
-        ball_speed: float = 10.0,
-        paddle_length: float = 20.0,
-        ball_radius: float = 3.0,
-        max_steps: int = 1000,
-        time_frame: bool = False,
-        device: torch.device | str | None = None,
-        seed: int | None = None,
-        dtype: torch.dtype = torch.float32,
-        reuse_buffers: bool = False,
-        params: PongParams | None = None,
-        **more: float,
-    ) -> None:
-        if params is None:
-            params = PongParams(
-                image_size=image_size,
-                paddle_speed=paddle_speed,
-                ball_speed=ball_speed,
-                paddle_length=paddle_length,
-                ball_radius=ball_radius,
-                max_steps=max_steps,
-                **more,
-            )
-        super().__init__(
-            num_envs,
-            params,
-            time_frame=time_frame,
-            device=device,
-            seed=seed,
-            dtype=dtype,
-            reuse_buffers=reuse_buffers,
-        )
-
-    @property
-    def frame_shape(self) -> tuple[int, int]:
-        return (self.params.image_size, self.params.image_size)
+    given = {"image_size": image_size, "paddle_speed": paddle_speed}
+    fields = {k: v for k, v in given.items() if v is not None}
+    return VectorEnv.build(PONG, num_envs, params, **fields, **kwargs)

@@ -8,15 +8,7 @@ from typing import Any, NamedTuple
 import torch
 from torch import Tensor
 
-
-def make_generator(seed: int | None, device: torch.device) -> torch.Generator:
-    """A generator on `device`, seeded with `seed` (or from OS entropy when None)."""
-    gen = torch.Generator(device=device)
-    if seed is None:
-        gen.seed()
-    else:
-        gen.manual_seed(int(seed))
-    return gen
+from torch_sfa.seeding import seeded_generator
 
 
 def check_told(
@@ -60,7 +52,7 @@ class SearchOptimizer:
         self.unbatched = center.ndim == 1
         c = center.to(torch.float64)
         self.state = init(c.unsqueeze(0) if self.unbatched else c)
-        self.generator = make_generator(seed, c.device)
+        self.generator = seeded_generator(seed, c.device)
 
     def _ask(self, popsize: int) -> Tensor:
         raise NotImplementedError

@@ -1,0 +1,109 @@
+"""What a task is: its params type plus pure functions on a batched state (gymnax style).
+
+A state is a dataclass of ``(B, ...)`` tensors, one row per environment. ``VectorEnv``
+(``base.py``) drives any ``Dynamics``: it owns the generator, the auto-reset, the
+``active`` mask and the time frame, so a task only says how one step goes.
+
+``Dynamics`` is a frozen dataclass of functions rather than a ``typing.Protocol`` of
+methods: a task is then a value built from its module's public pure functions (``PONG``
+in ``pong.py``), with no class to subclass and nothing private to reach into; it is
+hashable and compared by identity of its functions; a new task (or a test's toy task)
+is one constructor call; and ``make_params`` can check a task's params in one place.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+from torch import Tensor
+
+from torch_sfa.errors import ArgumentError
+
+Reset = Callable[[Any, int, torch.Generator, torch.device, torch.dtype], Any]
+Step = Callable[[Any, Tensor, Any], tuple[Any, Tensor, Tensor, Tensor]]
+
+
+@dataclass(frozen=True)
+class Dynamics:
+    """One task's params type and pure functions; ``B`` environments at once.
+
+    - ``reset(params, n, generator, device, dtype) -> state``: ``n`` fresh episodes.
+    - ``step(state, action, params) -> (state, reward, terminated, truncated)``:
+      ``action`` ``(B,)`` floats, the rest ``(B,)``; no reset (the env does that).
+    - ``render(state, params, out=None) -> (B, H, W)`` frames in ``[0, 1]``; ``out``, if
+      given, is a ``(B, H, W)`` buffer to fill and return.
+    - ``driving_force(state) -> (B, F)``, columns named by ``driving_force_names``.
+    - ``frame_shape(params) -> (H, W)``.
+
+    ``name`` is the display name used in messages (``"Pong"``); the registry's task name
+    (``"pong"``) is its key in ``registry.TASKS``.
+    """
+
+    name: str
+    params_type: type
+    reset: Reset
+    step: Step
+    render: Callable[..., Tensor]
+    driving_force: Callable[[Any], Tensor]
+    frame_shape: Callable[[Any], tuple[int, int]]
+    driving_force_names: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.params_type, type) and dataclasses.is_dataclass(self.params_type)):
+            raise TypeError(f"Dynamics {self.name!r}: params_type must be a dataclass type")
+        fns = ("reset", "step", "render", "driving_force", "frame_shape")
+        for fn in fns:
+            if not callable(getattr(self, fn)):
+                raise TypeError(f"Dynamics {self.name!r}: {fn} must be callable")
+        object.__setattr__(self, "driving_force_names", tuple(self.driving_force_names))
+
+    def make_params(self, params: Any = None, **fields: Any) -> Any:
+        """``params`` itself, or a ``params_type(**fields)``; not both, so none is ignored.
+
+        Raises ``ArgumentError`` naming the field: a keyword given together with
+        ``params``, a keyword that is not a field, or a ``params`` of the wrong type.
+        """
+        kind = self.params_type.__name__
+        if params is not None:
+            if not isinstance(params, self.params_type):
+                raise ArgumentError(self.name, "params", params, f"must be a {kind}")
+            if fields:
+                key = next(iter(fields))
+                why = f"conflicts with params= (set {kind} fields in params or as keywords)"
+                raise ArgumentError(self.name, key, fields[key], why)
+            return params
+        known = [f.name for f in dataclasses.fields(self.params_type)]
+        for key, value in fields.items():
+            if key not in known:
+                why = f"is not a {kind} field (fields: {', '.join(known)})"
+                raise ArgumentError(self.name, key, value, why)
+        return self.params_type(**fields)
+
+
+def where_state(mask: Tensor, a: Any, b: Any) -> Any:
+    """Field-wise ``torch.where(mask, a, b)`` for state dataclasses of ``(B, ...)`` tensors."""
+    out = {}
+    for f in dataclasses.fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        m = mask.view(-1, *([1] * (x.dim() - 1)))
+        out[f.name] = torch.where(m, x, y)
+    return type(a)(**out)
+
+
+def take_state(state: Any, idx: Tensor) -> Any:
+    """The sub-batch ``idx`` of a state dataclass."""
+    return type(state)(**{f.name: getattr(state, f.name)[idx] for f in dataclasses.fields(state)})
+
+
+def put_state(state: Any, idx: Tensor, sub: Any) -> Any:
+    """A copy of ``state`` with the rows ``idx`` replaced by the sub-batch ``sub``."""
+    out = {}
+    for f in dataclasses.fields(state):
+        x = getattr(state, f.name).clone()
+        x[idx] = getattr(sub, f.name)
+        out[f.name] = x
+    return type(state)(**out)
