@@ -9,12 +9,19 @@ import hydra
 from omegaconf import DictConfig
 
 from torch_sfa.experiment import run
+from torch_sfa.experiment.run_dir import Preempted
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="config")
 def main(cfg: DictConfig) -> float:
-    """Run one job; return its final reward (what a Hydra sweeper would optimize)."""
-    return run(cfg).get("final_reward", float("nan"))
+    """Run one job; return its final reward (what a Hydra sweeper would optimize).
+
+    SIGTERM (a preemption) ends the job with exit status 128 + 15 after its checkpoint.
+    """
+    try:
+        return run(cfg).get("final_reward", float("nan"))
+    except Preempted as stop:
+        raise SystemExit(128 + stop.signum) from None
 
 
 if __name__ == "__main__":

@@ -8,12 +8,13 @@ missing matplotlib skips the figures with a warning instead of failing the run.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import torch
 from torch import Tensor
+
+from torch_sfa.analysis import moving_average
 
 
 def _pyplot() -> Any | None:
@@ -28,16 +29,6 @@ def _pyplot() -> Any | None:
     return plt
 
 
-def smooth(y: Tensor, window: int) -> Tensor:
-    """Moving average (the thesis low-pass filters its reward curves), same length as y."""
-    if window <= 1 or y.numel() < 2:
-        return y
-    c = torch.cat([torch.zeros(1, dtype=torch.float64), y.double().cumsum(0)])
-    n = torch.arange(1, y.numel() + 1)
-    lo = (n - window).clamp(min=0)
-    return ((c[n] - c[lo]) / (n - lo)).to(y.dtype)
-
-
 def reward_curve(path: Path, returns: Tensor, title: str = "") -> Path | None:
     """returns (R, E): mean over runs per episode, its min-max band, and a smoothed mean."""
     plt = _pyplot()
@@ -50,7 +41,7 @@ def reward_curve(path: Path, returns: Tensor, title: str = "") -> Path | None:
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.fill_between(x, lo, hi, alpha=0.15, label="min-max over runs")
     ax.plot(x, mean.numpy(), lw=0.7, alpha=0.6, label=f"mean over {r.shape[0]} runs")
-    smoothed = smooth(mean, max(1, r.shape[1] // 50)).numpy()
+    smoothed = moving_average(mean, max(1, r.shape[1] // 50)).numpy()
     ax.plot(x, smoothed, lw=2, label="mean, smoothed")
     ax.set_xlabel("episode")
     ax.set_ylabel("reward")

@@ -1,4 +1,9 @@
-"""Every config group option composes and validates; wrong values fail naming the key."""
+"""Every config group option composes and builds; wrong values fail naming the key.
+
+Type and enum errors are OmegaConf's (while Hydra composes, against the schema); range and
+cross-field errors are ``ConfigError``s from ``build`` (before any work). Both name the
+dotted key.
+"""
 
 from __future__ import annotations
 
@@ -7,11 +12,20 @@ import time
 import pytest
 import torch
 from hydra.errors import HydraException, MissingConfigException
-from omegaconf import OmegaConf
+from omegaconf import OmegaConf, open_dict
 
-from torch_sfa.config_checks import ConfigError, validate
+from torch_sfa.errors import ConfigError
+from torch_sfa.experiment import build
 
 from .conftest import CONF, compose_cfg, tiny_cfg
+
+
+def validate(cfg):
+    """build() the config with an output dir (outside Hydra run() needs one)."""
+    with open_dict(cfg):
+        cfg.paths.output_dir = "unused"
+    return build(cfg)
+
 
 GROUPS = ("task", "features", "optimizer", "experiment", "sweep")
 
@@ -112,30 +126,91 @@ def test_output_dirs_are_under_outputs():
     [
         ("task.image_size=0", "task.image_size"),
         ("task.paddle_speed=-1", "task.paddle_speed"),
+        ("task.ball_speed=inf", "task.ball_speed"),
+        ("task.max_bounces=0", "task.max_bounces"),  # every params field is a key
         ("features.k=64", "features.k"),
         ("features.k=many", "features.k"),
+        ("features.k=0", "features.k"),
+        ("features.rl_noise_std=inf", "features.rl_noise_std"),
+        ("features.rl_noise_std=-1", "features.rl_noise_std"),
+        ("features.stack.noise_std=inf", "features.stack.noise_std"),
+        ("features.stack.layers=0", "features.stack.layers"),
         ("collect.frames=3", "collect.frames"),
+        ("analysis.frames=4", "analysis.frames"),
         ("rl.runs=0", "rl.runs"),
         ("rl.episodes=7", "rl.episodes"),
         ("rl.episodes_per_sample=0", "rl.episodes_per_sample"),
         ("rl.episodes_per_sample=4", "rl.episodes"),
+        ("rl.checkpoint_every=0", "rl.checkpoint_every"),
+        ("logging.frames=-1", "logging.frames"),
+        ("seed=-1", "seed"),
+        ("threads=0", "threads"),
+        ("step_threads=0", "step_threads"),
         ("device=tpu", "device"),
+        ("resume=''", "resume"),
         ("features.stack._target_=nowhere.stack", "features.stack._target_"),
         ("optimizer._target_=torch_sfa.optim.Nope", "optimizer._target_"),
+        ("optimizer.std=0", "optimizer.std"),
+        ("optimizer.std=-1", "optimizer.std"),
+        ("optimizer.std=inf", "optimizer.std"),
+        ("optimizer.inflation=inf", "optimizer.inflation"),
+        ("optimizer.min_std=nan", "optimizer.min_std"),
         ("task.walk.rate=0", "task.walk.rate"),
+        ("task.walk.rate=inf", "task.walk.rate"),
         ("task.walk.retarget_prob=2", "task.walk.retarget_prob"),
         ("task.walk.noise=-1", "task.walk.noise"),
-        ("+task.walk.speed=1", "task.walk.speed"),
         ("task.walk.aim_prob=1.5", "task.walk.aim_prob"),
-        ("task.walk.aim_prob=often", "task.walk.aim_prob"),
         ("task.walk.aim_spread=-1", "task.walk.aim_spread"),
+        ("task.walk.aim_spread=inf", "task.walk.aim_spread"),
+        # keys the schema does not know, added with + as Hydra's own message suggests
+        ("+rl.episode=5", "rl.episode"),
+        ("+task.walk.speed=1", "task.walk.speed"),
+        ("+features.stack.depth=3", "features.stack.depth"),
+        ("+optimizer.sigma=1", "optimizer.sigma"),
+        ("+epochs=3", "epochs"),
     ],
 )
 def test_wrong_value_names_the_key(override, key):
     cfg = compose_cfg(["experiment=smoke", override])
+    t0 = time.perf_counter()
     with pytest.raises(ConfigError) as err:
         validate(cfg)
     assert str(err.value).startswith(key + "="), str(err.value)
+    assert err.value.key == key
+    assert time.perf_counter() - t0 < 5  # refused before any work
+
+
+@pytest.mark.parametrize(
+    "override,key",
+    [
+        ("rl.runs=abc", "rl.runs"),
+        ("task.walk.aim_prob=often", "task.walk.aim_prob"),
+        ("features.source=pixels", "features.source"),
+        ("features.select=fastest", "features.select"),
+        ("task.time_frame=maybe", "task.time_frame"),
+        ("rl.episode=5", "rl.episode"),  # without +: Hydra refuses it itself
+    ],
+)
+def test_type_errors_are_refused_while_composing(override, key):
+    with pytest.raises(HydraException) as err:
+        compose_cfg(["experiment=smoke", override])
+    assert key in str(err.value) or key.rsplit(".", 1)[-1] in str(err.value), str(err.value)
+
+
+def test_a_custom_task_of_the_registry_gets_a_schema_from_its_params():
+    """A task is its Dynamics (with a params dataclass) in the registry: the schema lists
+    every params field, null meaning the params default."""
+    from torch_sfa.envs import PongParams
+    from torch_sfa.experiment.schema import task_schema
+
+    schema = task_schema("pong", PongParams)
+    import dataclasses
+
+    names = [f.name for f in dataclasses.fields(schema)]
+    assert names[:3] == ["name", "time_frame", "walk"]
+    assert set(names[3:]) == {f.name for f in dataclasses.fields(PongParams)}
+    cfg = OmegaConf.structured(schema)
+    assert cfg.image_size is None and cfg.name == "pong"
 
 
 def test_cartpole_size_checked():
@@ -145,8 +220,8 @@ def test_cartpole_size_checked():
 
 def test_cartpole_cannot_aim():
     with pytest.raises(ConfigError, match=r"^task\.walk\.aim_prob=0\.5.*only Pong"):
-        validate(compose_cfg(["task=cartpole", "+task.walk.aim_prob=0.5"]))
-    validate(compose_cfg(["task=cartpole", "+task.walk.aim_prob=0"]))  # 0: the plain walk
+        validate(compose_cfg(["task=cartpole", "task.walk.aim_prob=0.5"]))
+    validate(compose_cfg(["task=cartpole", "task.walk.aim_prob=0"]))  # 0: the plain walk
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="CUDA is present here")

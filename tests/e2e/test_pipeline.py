@@ -1,14 +1,16 @@
-"""The pieces run() is made of: k selection, standardization, seeds, checkpoint matching."""
+"""The pieces run() is made of: k selection, standardization, seeds, checkpoint matching,
+and the phase functions called with plain arguments (no config)."""
 
 from __future__ import annotations
 
 import pytest
 import torch
 
-from torch_sfa.config_checks import ConfigError
+from torch_sfa.errors import ArgumentError, ConfigError
 from torch_sfa.experiment.checkpoint import config_diff
+from torch_sfa.experiment.features import PolicyFeatures, standardization
 from torch_sfa.experiment.sfa_phase import choose_k, select
-from torch_sfa.pipeline import PolicyFeatures, derive_seed, standardization
+from torch_sfa.seeding import derive_seed
 
 
 def test_choose_k_rules():
@@ -55,3 +57,41 @@ def test_config_diff_ignores_run_only_keys():
     a = {"seed": 0, "device": "cpu", "rl": {"episodes": 6, "runs": 2}, "paths": {"x": 1}}
     b = {"seed": 0, "device": "cuda", "rl": {"episodes": 12, "runs": 3}, "paths": {"x": 2}}
     assert config_diff(a, b) == ["rl.runs"]
+
+
+@pytest.mark.parametrize("bad", [float("inf"), float("nan"), -0.1, True, "0.1"])
+def test_policy_features_refuse_a_bad_noise_std(bad):
+    one = torch.ones(1)
+    with pytest.raises(ArgumentError) as err:
+        PolicyFeatures(torch.nn.Identity(), torch.tensor([0]), one * 0, one, noise_std=bad)
+    assert err.value.name == "noise_std"
+
+
+def test_phases_run_from_plain_arguments():
+    """The SFA phase from a notebook: a Task, then collect -> fit -> policy features, with no
+    config object; the analysis round-trips through state_dict and keeps only a few frames."""
+    from torch_sfa.envs import PongParams
+    from torch_sfa.experiment.build import Task, Walk
+    from torch_sfa.experiment.sfa_phase import (
+        SfaAnalysis,
+        collect_walk_data,
+        fit_policy_features,
+        fit_stack,
+    )
+    from torch_sfa.stacks import sfa_stack
+
+    task = Task("pong", PongParams(image_size=5), False, Walk({"rate": 1.0}))
+    train = collect_walk_data(task, frames=400, envs=4, seed=0)
+    fresh = collect_walk_data(task, frames=400, envs=4, seed=0, tag="analysis")
+    assert train.frames.shape == (4, 100, 25) and not torch.equal(train.frames, fresh.frames)
+    stack = sfa_stack(layers=2, out_features=8, seed=0)
+    seconds = fit_stack(stack, train)
+    features, analysis = fit_policy_features(
+        stack, train, fresh, names=task.driving_force_names, k=3, sample_frames=4
+    )
+    assert seconds > 0 and features.out_features == 3 and analysis.k == 3
+    assert analysis.sample_frames.shape == (4, 25)
+    assert analysis.sample_frames.untyped_storage().nbytes() == 4 * 25 * 4  # a copy, not a view
+    again = SfaAnalysis.from_state_dict(analysis.state_dict())
+    assert again.to_json() == analysis.to_json()
+    assert set(analysis.correlation) == set(task.driving_force_names)

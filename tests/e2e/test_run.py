@@ -70,11 +70,14 @@ def test_outputs_exist(finished):
 
 def test_checkpoint_contents(finished):
     out, _ = finished
-    ckpt = torch.load(out / "checkpoint.pt", weights_only=False)
+    ckpt = torch.load(out / "checkpoint.pt", weights_only=True)  # tensors and plain values only
     assert ckpt["config"]["task"]["image_size"] == 5
     assert ckpt["pipeline"]["stack"] and ckpt["pipeline"]["index"].numel() == 8
-    assert ckpt["rl"]["generation"] == 2 and "optimizer" in ckpt["rl"]
+    assert ckpt["rl"]["history"]["generation"] == 2 and "optimizer" in ckpt["rl"]
     assert len(ckpt["rl"]["history"]["returns"]) == 2 and "torch" in ckpt["rng"]
+    sidecar = json.loads((out / "checkpoint.json").read_text())
+    assert sidecar["generation"] == 2 and sidecar["config"] == ckpt["config"]
+    assert not list(out.glob("*.tmp")) and not list(out.glob(".*.tmp"))
 
 
 def test_tensorboard_tags(finished):
@@ -83,16 +86,17 @@ def test_tensorboard_tags(finished):
     acc.Reload()
     tags = acc.Tags()
     for tag in (
-        "charts/episode_reward",
-        "charts/episode_reward_min",
-        "charts/episode_reward_max",
-        "charts/env_steps_per_s",
-        "fem/step_size",
-        "fem/cov_trace",
+        "charts/episodic_return",
+        "charts/episodic_return_min",
+        "charts/episodic_return_max",
+        "charts/SPS",
+        "optimizer/step_size",
+        "optimizer/cov_trace",
         "sfa/eta",
     ):
         assert tag in tags["scalars"], tag
-    assert [e.step for e in acc.Scalars("charts/episode_reward")] == [1, 2, 3, 4, 5, 6]
+    assert not any(t.startswith("fem/") for t in tags["scalars"])
+    assert [e.step for e in acc.Scalars("charts/episodic_return")] == [1, 2, 3, 4, 5, 6]
     assert len(acc.Scalars("sfa/eta")) == 16  # one per output feature
     assert {"env/frames", "sfa/slowness_heatmap"} <= set(tags["images"])
     assert {"config/text_summary", "correlation/text_summary"} <= set(tags["tensors"])
@@ -119,12 +123,12 @@ def test_resume_gives_the_uninterrupted_result(tiny, tmp_path, monkeypatch):
     def no_refit(*args, **kwargs):
         raise AssertionError("a resumed run must reload the pipeline, not refit it")
 
-    monkeypatch.setattr(runner, "sfa_phase", no_refit)
+    monkeypatch.setattr(runner, "run_sfa_phase", no_refit)
     resumed = run(tiny("rl.episodes=12", "resume=true", name="part"))
     for key in SAME:
         assert resumed[key] == full[key], key
-    ckpt = torch.load(tmp_path / "part" / "checkpoint.pt", weights_only=False)
-    assert ckpt["rl"]["generation"] == 4
+    ckpt = torch.load(tmp_path / "part" / "checkpoint.pt", weights_only=True)
+    assert ckpt["rl"]["history"]["generation"] == 4
 
 
 def test_resume_finds_the_checkpoint_of_a_matching_run(tiny, tmp_path, monkeypatch):
@@ -136,7 +140,7 @@ def test_resume_finds_the_checkpoint_of_a_matching_run(tiny, tmp_path, monkeypat
     # An explicit path works too; a different config is refused, naming the key.
     other = run(tiny("rl.episodes=12", f"resume={tmp_path / 'part'}", name="explicit"))
     assert other["final_reward"] == full["final_reward"]
-    from torch_sfa.config_checks import ConfigError
+    from torch_sfa.errors import ConfigError
 
     with pytest.raises(ConfigError, match="collect.frames"):
         run(tiny("rl.episodes=12", "collect.frames=800", f"resume={tmp_path / 'part'}"))

@@ -119,7 +119,7 @@ def test_min_std_floor():
         (dict(top_fraction=0.0), r"fem_init: top_fraction must be in \(0, 1\]"),
         (dict(top_fraction=1.2), r"fem_init: top_fraction must be in \(0, 1\]"),
         (dict(forget=1.5), "fem_init: forget"),
-        (dict(std=-1.0), "fem_init: std must be positive"),
+        (dict(std=-1.0), "fem_init: std must be finite and > 0"),
         (dict(cov=-torch.eye(2)), "fem_init: cov must be symmetric positive definite"),
     ],
 )

@@ -59,5 +59,5 @@ def test_bad_input():
         opt.tell(x, torch.tensor([[0.0, math.nan], [0.0, 0.0]]))
     with pytest.raises(ValueError, match=r"hc_tell: fitness must have shape \(2, 2\)"):
         opt.tell(x, torch.zeros(2))
-    with pytest.raises(ValueError, match="hc_init: std must be > 0"):
+    with pytest.raises(ValueError, match="hc_init: std must be a finite number > 0"):
         hc_init(torch.zeros(2), std=0.0)

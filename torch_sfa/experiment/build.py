@@ -190,7 +190,7 @@ def _plain(node: Any) -> dict[str, Any]:
 
 
 def resolve_device(value: Any) -> torch.device:
-    """``auto`` -> CUDA when present, else CPU; a CUDA device asked for where there is none fails."""
+    """``auto`` -> CUDA when present, else CPU; asking for CUDA where there is none fails."""
     why = "must be auto, cpu, cuda or cuda:N"
     if not isinstance(value, str):
         raise ConfigError("device", value, why)
@@ -387,8 +387,10 @@ def build(cfg: DictConfig) -> Experiment:
     features = build_features(cfg.features, seed)
     optimizer, optimizer_name = build_optimizer(cfg.optimizer, rl.runs, seed)
     if features.stack is None and isinstance(features.k, int):
-        width = math.prod(task.frame_shape) if features.source == "frames" else len(
-            task.driving_force_names
+        width = (
+            math.prod(task.frame_shape)
+            if features.source == "frames"
+            else len(task.driving_force_names)
         )
         if features.k > width:
             raise ConfigError(

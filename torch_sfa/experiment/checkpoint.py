@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import os
+import pickle
 import random
 import signal
 import tempfile
@@ -121,8 +122,16 @@ def load(path: Path) -> dict[str, Any]:
     """
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as err:
+        why = (
+            "cannot be read as a torch_sfa checkpoint: it holds Python objects besides tensors "
+            "and plain values, which weights_only=True refuses unread"
+        )
+        raise _bad(path, why) from err
     except Exception as err:  # torch raises many kinds for a bad file; all mean the same here
-        raise _bad(path, f"cannot be read as a torch_sfa checkpoint ({type(err).__name__})") from err
+        first = str(err).strip().splitlines()[0][:120] if str(err).strip() else ""
+        why = "cannot be read as a torch_sfa checkpoint: truncated or not a torch file "
+        raise _bad(path, why + f"({type(err).__name__}: {first})") from err
     if not isinstance(ckpt, Mapping) or ckpt.get("version") != VERSION:
         found = ckpt.get("version") if isinstance(ckpt, Mapping) else type(ckpt).__name__
         raise _bad(path, f"is not a version-{VERSION} torch_sfa checkpoint (found {found!r})")

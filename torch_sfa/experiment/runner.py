@@ -88,9 +88,9 @@ def _run_locked(exp: Experiment, out: Path) -> dict[str, Any]:
     per_gen = exp.rl.episodes_per_generation
     done_generations = int(ckpt["rl"]["history"]["generation"]) if ckpt else 0
     same_dir = ckpt_path is not None and ckpt_path.parent.resolve() == out.resolve()
-    # Resumed in its own dir: hide the points logged after the checkpoint (no duplicates),
-    # keep the SFA-phase logs of step 0 unless they are purged too.
-    purge_step = done_generations * per_gen if same_dir else None
+    # Resumed in its own dir: hide what was logged after the checkpoint, from the first
+    # episode played again on (no duplicates); step-0 logs stay.
+    purge_step = done_generations * per_gen + 1 if same_dir else None
     writer = tb.open_writer(out, purge_step=purge_step)
     try:
         if ckpt is not None:
@@ -99,14 +99,14 @@ def _run_locked(exp: Experiment, out: Path) -> dict[str, Any]:
             log.info("resuming from %s (generation %d)", ckpt_path, done_generations)
         else:
             features, analysis = run_sfa_phase(exp)
-        if not same_dir or purge_step == 0:
+        if purge_step is None:
             tb.log_config(writer, exp.config)
             tb.log_analysis(writer, analysis)
             tb.log_images(writer, analysis.sample_frames, analysis.eta_pixels, exp.task.frame_shape)
+        else:
+            tb.log_analysis(writer, analysis, since=purge_step)
 
-        env = exp.task.make_env(
-            exp.rl.runs * per_gen, exp.device, derive_seed(exp.seed, "rl-env")
-        )
+        env = exp.task.make_env(exp.rl.runs * per_gen, exp.device, derive_seed(exp.seed, "rl-env"))
         rl = RlPhase(
             features,
             env,

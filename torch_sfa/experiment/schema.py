@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import math
+import types
 import typing
 from dataclasses import dataclass, field
 from enum import Enum
@@ -41,7 +42,8 @@ def _check_int(owner: str, name: str, value: Any, low: int, optional: bool = Fal
 def _check_number(owner: str, name: str, value: Any, *, zero: bool = True) -> None:
     ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
     if not ok or value < 0 or (value == 0 and not zero):
-        raise ArgumentError(owner, name, value, "must be a finite number " + (">= 0" if zero else "> 0"))
+        why = "must be a finite number " + (">= 0" if zero else "> 0")
+        raise ArgumentError(owner, name, value, why)
 
 
 # ------------------------------------------------------------------------------ task
@@ -50,11 +52,11 @@ class WalkConfig:
     """The SFA phase's random walk (``torch_sfa.envs.RandomWalk`` settings; null: its
     defaults) and, on Pong, ``AimedWalk``'s share of aimed approaches."""
 
-    rate: Optional[float] = None
-    noise: Optional[float] = None
-    retarget_prob: Optional[float] = None
-    aim_prob: Optional[float] = None
-    aim_spread: Optional[float] = None
+    rate: float | None = None
+    noise: float | None = None
+    retarget_prob: float | None = None
+    aim_prob: float | None = None
+    aim_spread: float | None = None
 
 
 #: task keys that are not params fields of the environment
@@ -66,7 +68,7 @@ def _optional(hint: Any) -> Any:
     args = typing.get_args(hint)
     if args and type(None) in args:
         (hint,) = [a for a in args if a is not type(None)]
-    return Optional[hint]  # noqa: UP007 (OmegaConf)
+    return Optional[hint]  # noqa: UP045 (a runtime type for make_dataclass)
 
 
 def task_schema(name: str, params_type: type) -> type:
@@ -120,7 +122,8 @@ class FeaturesConfig:
 
     def __post_init__(self) -> None:
         k = self.k
-        if not (k in ("auto", "all") or (isinstance(k, int) and not isinstance(k, bool) and k >= 1)):
+        integer = isinstance(k, int) and not isinstance(k, bool)
+        if not (k in ("auto", "all") or (integer and k >= 1)):
             raise ArgumentError("features", "k", k, "must be an integer >= 1, auto or all")
         _check_number("features", "rl_noise_std", self.rl_noise_std)
 
@@ -136,10 +139,11 @@ def builds(factory: Any, *, exclude: tuple[str, ...] = ("seed",)) -> type:
         if p.name in exclude or p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
             continue
         hint = hints.get(p.name, Any)
-        if typing.get_origin(hint) in (typing.Union, getattr(__import__("types"), "UnionType")):
+        if typing.get_origin(hint) in (typing.Union, types.UnionType):
             args = [a for a in typing.get_args(hint) if a is not type(None)]
             hint = args[0] if len(args) == 1 and args[0] in (int, float, bool, str) else Any
-        fields.append((p.name, Optional[hint] if hint is not Any else Any, field(default=None)))
+        kind = Any if hint is Any else Optional[hint]  # noqa: UP045 (a runtime type)
+        fields.append((p.name, kind, field(default=None)))
     name = "".join(w.title() for w in factory.__name__.split("_")) + "Config"
     doc = f"Arguments of ``{factory.__module__}.{factory.__name__}`` (null = its default)."
     return dataclasses.make_dataclass(
@@ -153,15 +157,15 @@ class FEMConfig:
     """``torch_sfa.optim.FEM(center, std, seed=..., **settings)``; null: FEM's default."""
 
     _target_: str = "torch_sfa.optim.FEM"
-    std: Optional[float] = None
-    inflation: Optional[float] = None
-    min_std: Optional[float] = None
-    window: Optional[int] = None
-    forget: Optional[float] = None
-    cov_forget: Optional[float] = None
-    top_fraction: Optional[float] = None
-    warmup: Optional[int] = None
-    diagonal: Optional[bool] = None
+    std: float | None = None
+    inflation: float | None = None
+    min_std: float | None = None
+    window: int | None = None
+    forget: float | None = None
+    cov_forget: float | None = None
+    top_fraction: float | None = None
+    warmup: int | None = None
+    diagonal: bool | None = None
 
 
 @dataclass
@@ -169,8 +173,8 @@ class HillClimberConfig:
     """``torch_sfa.optim.HillClimber(center, std, temperature, seed=...)``."""
 
     _target_: str = "torch_sfa.optim.HillClimber"
-    std: Optional[float] = None
-    temperature: Optional[float] = None
+    std: float | None = None
+    temperature: float | None = None
 
 
 # -------------------------------------------------------------------- phase settings
@@ -210,9 +214,9 @@ class RlConfig:
     popsize: int = 10
     episodes_per_sample: int = 1
     bias: bool = True
-    max_steps: Optional[int] = None
+    max_steps: int | None = None
     checkpoint_every: int = 5
-    stop_after_episodes: Optional[int] = None
+    stop_after_episodes: int | None = None
 
     def __post_init__(self) -> None:
         for key in ("runs", "episodes", "popsize", "episodes_per_sample", "checkpoint_every"):
@@ -253,7 +257,7 @@ class LoggingConfig:
 @dataclass
 class PathsConfig:
     outputs: str = "outputs"
-    output_dir: Optional[str] = None
+    output_dir: str | None = None
 
 
 @dataclass
@@ -268,7 +272,7 @@ class Config:
     device: str = "auto"
     resume: Any = False
     threads: Any = "auto"
-    step_threads: Optional[int] = 1
+    step_threads: int | None = 1
     collect: CollectConfig = field(default_factory=CollectConfig)
     analysis: AnalysisConfig = field(default_factory=AnalysisConfig)
     rl: RlConfig = field(default_factory=RlConfig)

@@ -60,7 +60,8 @@ def collect_walk_data(
     steps = frames // envs
     run_seed = derive_seed(seed, tag)
     env = task.make_env(envs, torch.device(device), run_seed)
-    with tqdm(total=steps * envs, desc=f"collect ({tag})", unit="frame", disable=not progress) as bar:
+    bar = tqdm(total=steps * envs, desc=f"collect ({tag})", unit="frame", disable=not progress)
+    with bar:
         walk = task.walk.make(run_seed)
 
         def policy(obs: Tensor, env: Any) -> Tensor:
@@ -97,7 +98,8 @@ def choose_k(k: int | str, eta: Tensor, nonconst: Tensor, eta_input_min: float) 
     if k == "auto":
         return max(1, int(((eta < eta_input_min) & nonconst).sum()))
     if int(k) > available:
-        raise ConfigError("features.k", k, f"is larger than the {available} non-constant features fitted")
+        why = f"is larger than the {available} non-constant features fitted"
+        raise ConfigError("features.k", k, why)
     return int(k)
 
 

@@ -10,9 +10,9 @@
 - images ``env/frames`` and ``sfa/slowness_heatmap`` (figure 4.8); text ``config`` and
   ``correlation`` (markdown tables); ``add_hparams`` with the swept values.
 
-A resumed run in its own dir opens the writer with ``purge_step`` at the first generation it
-plays again, so TensorBoard drops the points written after that checkpoint and shows no
-duplicates.
+A run resumed in its own dir opens the writer with ``purge_step`` at the first episode it
+plays again: TensorBoard hides every point at that step or later written before (those of
+generations after the checkpoint), so the resumed run shows no duplicates.
 """
 
 from __future__ import annotations
@@ -53,10 +53,17 @@ def correlation_markdown(correlation: Mapping[str, Mapping[str, Any]]) -> str:
     return markdown_table(("driving force", "feature", "r", "abs r"), rows)
 
 
-def log_analysis(writer: SummaryWriter, analysis: Any) -> None:
-    """The slowness and correlation results of the SFA phase."""
+def log_analysis(writer: SummaryWriter, analysis: Any, since: int = 0) -> None:
+    """The slowness and correlation results of the SFA phase (``sfa/eta``: x = feature).
+
+    ``since`` > 0 (a resume behind ``purge_step=since``) logs only the points the purge hid:
+    the eta curve from feature ``since`` on; everything at step 0 is still there.
+    """
     for i, eta in enumerate(analysis.eta_features.tolist()):
-        writer.add_scalar("sfa/eta", eta, i)
+        if i >= since:
+            writer.add_scalar("sfa/eta", eta, i)
+    if since > 0:
+        return
     for name, eta in analysis.eta_driving_force.items():
         writer.add_scalar(f"sfa/eta_driving_force/{name}", eta, 0)
     writer.add_scalar("sfa/eta_input_min", analysis.eta_input_min, 0)

@@ -35,10 +35,13 @@ rotated ellipsoid of condition 100 in 4196 (median, max 4481, 50 of 50). Larger
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import torch
 from torch import Tensor
+
+from torch_sfa.errors import ArgumentError
 
 from .base import SearchOptimizer, check_told
 from .shaping import _check_top_fraction, _cumulative_table, _tied_utility
@@ -98,18 +101,18 @@ def fem_init(
     if not torch.isfinite(center).all():
         raise ValueError(f"{name}: center must be finite")
     if int(window) < 2:
-        raise ValueError(f"{name}: window must be an int >= 2, got {window}")
+        raise ArgumentError(name, "window", window, "must be an int >= 2")
     _check_top_fraction(top_fraction, name)
     cf = forget if cov_forget is None else cov_forget
     for key, val in (("forget", forget), ("cov_forget", cf)):
         if not 0.0 < float(val) < 1.0:
-            raise ValueError(f"{name}: {key} must be in (0, 1), got {val}")
+            raise ArgumentError(name, key, val, "must be in (0, 1)")
     if not 2 <= int(warmup):
-        raise ValueError(f"{name}: warmup must be an int >= 2, got {warmup}")
-    if not float(inflation) > 0.0:
-        raise ValueError(f"{name}: inflation must be > 0, got {inflation}")
-    if min_std is not None and not float(min_std) >= 0.0:
-        raise ValueError(f"{name}: min_std must be >= 0, got {min_std}")
+        raise ArgumentError(name, "warmup", warmup, "must be an int >= 2")
+    if not 0.0 < float(inflation) < math.inf:
+        raise ArgumentError(name, "inflation", inflation, "must be a finite number > 0")
+    if min_std is not None and not 0.0 <= float(min_std) < math.inf:
+        raise ArgumentError(name, "min_std", min_std, "must be a finite number >= 0")
     if cov is not None and std is not None:
         raise ValueError(f"{name}: give cov or std, not both")
     batch, d = center.shape[:-1], center.shape[-1]
@@ -119,8 +122,9 @@ def fem_init(
         s = torch.as_tensor(1.0 if std is None else std, **kw)
         if s.ndim == 0:
             s = s.expand(d)
-        if s.shape[-1] != d or not (s > 0).all():
-            raise ValueError(f"{name}: std must be positive, scalar or (..., {d}), got {s.shape}")
+        if s.shape[-1] != d or not ((s > 0) & torch.isfinite(s)).all():
+            why = f"must be finite and > 0, a scalar or (..., {d}) (shape {tuple(s.shape)})"
+            raise ArgumentError(name, "std", std, why)
         cov = torch.diag_embed(s**2)
     else:
         cov = torch.as_tensor(cov, **kw)

@@ -15,10 +15,13 @@ here: the current solution is not re-evaluated.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import torch
 from torch import Tensor
+
+from torch_sfa.errors import ArgumentError
 
 from .base import SearchOptimizer, check_told
 
@@ -45,10 +48,10 @@ def hc_init(
         center = center.to(torch.get_default_dtype())
     if center.ndim < 1 or center.shape[-1] < 1:
         raise ValueError(f"hc_init: center must have shape (..., d), got {tuple(center.shape)}")
-    if not float(std) > 0:
-        raise ValueError(f"hc_init: std must be > 0, got {std}")
-    if not float(temperature) >= 0:
-        raise ValueError(f"hc_init: temperature must be >= 0, got {temperature}")
+    if not 0 < float(std) < math.inf:
+        raise ArgumentError("hc_init", "std", std, "must be a finite number > 0")
+    if not 0 <= float(temperature) < math.inf:
+        raise ArgumentError("hc_init", "temperature", temperature, "must be a finite number >= 0")
     kw = dict(dtype=center.dtype, device=center.device)
     batch = center.shape[:-1]
     if fitness is None:
