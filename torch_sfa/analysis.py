@@ -1,4 +1,5 @@
-"""Slowness (Delta, eta) and correlation of features with the driving force."""
+"""Slowness (Delta, eta), correlation of features with the driving force, and the moving
+average that smooths reward curves."""
 
 from __future__ import annotations
 
@@ -68,3 +69,24 @@ def best_correlations(features: Tensor, driving_force: Tensor) -> tuple[Tensor, 
     r = correlation(features, driving_force)
     idx = r.abs().argmax(1)
     return idx, r.gather(1, idx[:, None]).squeeze(1)
+
+
+def moving_average(y: Tensor, window: int) -> Tensor:
+    """Trailing moving average along the last dim, same shape as ``y``: entry i is the mean
+    of ``y[..., max(0, i - window + 1) : i + 1]`` (fewer values at the start).
+
+    The thesis low-pass filters its reward curves (figures 4.9, 4.10, 4.15, 4.16) without
+    saying how. A trailing window uses no later episodes, so the last point is the mean of
+    the last ``window`` episodes (the run's final level) and nothing is shifted or padded.
+    Computed in float64, returned in y's dtype when it is floating (float64 otherwise).
+    """
+    if isinstance(window, bool) or not isinstance(window, int) or window < 1:
+        raise ValueError(f"moving_average: window must be an integer >= 1, got {window!r}")
+    t = y.shape[-1] if y.ndim else 0
+    if window == 1 or t < 2:
+        return y
+    c = torch.nn.functional.pad(y.to(torch.float64).cumsum(-1), (1, 0))
+    n = torch.arange(1, t + 1, device=y.device)
+    lo = (n - window).clamp(min=0)
+    out = (c[..., n] - c[..., lo]) / (n - lo)
+    return out.to(y.dtype) if y.is_floating_point() else out
