@@ -3,9 +3,7 @@
 # features, each sampled policy judged on the mean of 8 episodes, and an RMS-std floor so
 # the 17-parameter search does not collapse early.  20 runs x 40000 episodes: 500
 # generations of 10 samples x 8 episodes, played side by side in one batch of 1600 envs.
-# On Pong easy 10x10 it gave a last-500 mean of 9.794 (19 of 20 runs >= 9.5; seed 0, 26 min
-# on the shared 2-core CPU, 2x the time of 20 x 5000 one-episode samples) and 9.839 (20 of
-# 20; seed 1, 21 min).
+# Its results on Pong easy 10x10 are in docs/results.md ("Beyond the thesis").
 #   python train.py task=pong experiment=near_optimal
 features:
   k: 16

@@ -2,12 +2,9 @@
 # _target_ is called as _target_(center, **these keys, seed=...); null values: the default
 # of torch_sfa.optim.fem.DEFAULTS (window 50, forget 0.25, cov_forget 0.035, inflation 1.4).
 #
-# std / inflation: tuned for the RL phase, whose fitness (one Pong episode) is very noisy.
-# The library defaults (std 1.0, inflation 1.4) were tuned on noise-free benchmark functions;
-# on Pong the step size grows instead of shrinking (std 1 -> 1.95 on the driving force),
-# while std 0.5 + inflation 1.2 gave the best last-500 reward of the settings tried
-# (driving force, 20 runs x 5000 episodes: 9.30 vs 7.40 with the defaults; see
-# docs/results_rl.md and docs/results_fig4_9.md).
+# std / inflation: tuned for the RL phase, whose fitness (one Pong episode) is very noisy;
+# the library defaults (std 1.0, inflation 1.4) suit noise-free functions.  The comparison
+# is in docs/results_rl.md (the FEM settings tried on the driving force).
 defaults:
   - fem_schema
   - _self_

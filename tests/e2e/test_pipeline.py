@@ -71,13 +71,13 @@ def test_phases_run_from_plain_arguments():
     """The SFA phase from a notebook: a Task, then collect -> fit -> policy features, with no
     config object; the analysis round-trips through state_dict and keeps only a few frames."""
     from torch_sfa.envs import PongParams
-    from torch_sfa.experiment.build import Task, Walk
     from torch_sfa.experiment.sfa_phase import (
         SfaAnalysis,
         collect_walk_data,
         fit_policy_features,
         fit_stack,
     )
+    from torch_sfa.experiment.spec import Task, Walk
     from torch_sfa.stacks import sfa_stack
 
     task = Task("pong", PongParams(image_size=5), False, Walk({"rate": 1.0}))

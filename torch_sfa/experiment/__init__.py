@@ -8,9 +8,10 @@ figures) in the job's output dir. Importing this package registers the config sc
 Hydra's ConfigStore.
 """
 
-from torch_sfa.experiment.build import Experiment, build
+from torch_sfa.experiment.build import build
 from torch_sfa.experiment.runner import run, run_experiment
 from torch_sfa.experiment.schema import register_configs
+from torch_sfa.experiment.spec import Experiment
 
 register_configs()
 

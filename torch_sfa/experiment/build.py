@@ -5,6 +5,12 @@ params, walk, feature stack, optimizer) once as a probe, and checks the few cros
 rules, all before any long work: a bad value fails in about a second with a ``ConfigError``
 naming its dotted key. Constructors raise ``ArgumentError`` carrying the argument's name,
 which becomes the key (``optimizer.std``); no message text is parsed.
+
+The stack and the optimizer have a ``_target_`` and are built with ``hydra.utils.instantiate``
+(as partials: the stack takes its derived seed, the optimizer its center). The env params and
+the walk have none: ``task.name`` picks the params type from the task registry, so a task
+config stays flat (``task.image_size=20``) and ``null`` keeps the params default; they are
+built by calling that type, the thin equivalent of ``instantiate`` for a flat node.
 """
 
 from __future__ import annotations
@@ -12,9 +18,6 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import math
-from collections.abc import Callable, Iterator, Mapping
-from contextlib import contextmanager
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -26,133 +29,9 @@ from torch import Tensor, nn
 
 from torch_sfa.errors import ArgumentError, ConfigError
 from torch_sfa.experiment import jobenv
-from torch_sfa.experiment.schema import (
-    TASK_KEYS,
-    AnalysisConfig,
-    CollectConfig,
-    Config,
-    FeaturesConfig,
-    LoggingConfig,
-    RlConfig,
-)
+from torch_sfa.experiment.schema import TASK_KEYS, WALK_EXCLUDED, Config, FeaturesConfig
+from torch_sfa.experiment.spec import Experiment, Features, OptimizerFactory, Task, Walk
 from torch_sfa.seeding import derive_seed
-
-Policy = Callable[[Tensor, Any], Tensor]
-OptimizerFactory = Callable[[Tensor, int], Any]
-
-
-# ------------------------------------------------------------------- typed objects
-@dataclass(frozen=True)
-class Walk:
-    """The SFA phase's policy settings: ``RandomWalk`` keywords and ``AimedWalk``'s."""
-
-    random_walk: Mapping[str, float]
-    aim_prob: float = 0.0
-    aim_spread: float | None = None
-
-    def make(self, seed: int) -> Policy:
-        """``RandomWalk(seed + 1)``, wrapped in ``AimedWalk(seed + 2)`` when ``aim_prob`` > 0
-        (Pong: return a share of the balls, docs/results.md)."""
-        from torch_sfa.envs import AimedWalk, RandomWalk
-
-        walk = RandomWalk(**self.random_walk, seed=seed + 1)
-        if not self.aim_prob:
-            return walk
-        aim = {"aim_prob": self.aim_prob}
-        if self.aim_spread is not None:
-            aim["aim_spread"] = self.aim_spread
-        return AimedWalk(walk, **aim, seed=seed + 2)
-
-
-@dataclass(frozen=True)
-class Task:
-    """One registered task with its params, time frame and SFA-phase walk."""
-
-    name: str
-    params: Any
-    time_frame: bool
-    walk: Walk
-
-    def make_env(self, num_envs: int, device: torch.device, seed: int) -> Any:
-        """``num_envs`` environments; frames go to a ring of buffers (``collect`` copies
-        them and a rollout uses each observation once)."""
-        from torch_sfa.envs.registry import make_env
-
-        return make_env(
-            self.name,
-            num_envs,
-            self.params,
-            time_frame=self.time_frame,
-            device=device,
-            seed=seed,
-            reuse_buffers=True,
-        )
-
-    @property
-    def frame_shape(self) -> tuple[int, ...]:
-        from torch_sfa.envs.registry import TASKS
-
-        h, w = TASKS[self.name].frame_shape(self.params)
-        return (2, h, w) if self.time_frame else (h, w)
-
-    @property
-    def driving_force_names(self) -> tuple[str, ...]:
-        from torch_sfa.envs.registry import TASKS
-
-        return tuple(TASKS[self.name].driving_force_names)
-
-
-@dataclass(frozen=True)
-class Features:
-    """The policy-feature settings; ``stack(seed)`` builds the unfitted stack (None: none)."""
-
-    name: str
-    source: str
-    k: int | str
-    select: str
-    standardize: bool
-    rl_noise_std: float
-    stack: Callable[[int], nn.Module] | None
-
-
-@dataclass(frozen=True)
-class Experiment:
-    """Everything ``run`` needs, as objects. ``config`` is the resolved plain config (for
-    the checkpoint and TensorBoard), never read for settings."""
-
-    seed: int
-    device: torch.device
-    threads: int
-    step_threads: int | None
-    resume: bool | Path
-    task: Task
-    features: Features
-    optimizer: OptimizerFactory
-    optimizer_name: str
-    collect: CollectConfig
-    analysis: AnalysisConfig
-    rl: RlConfig
-    logging: LoggingConfig
-    output_dir: Path
-    outputs_root: Path
-    config: dict[str, Any]
-    hparams: dict[str, Any]
-
-    @property
-    def title(self) -> str:
-        return f"{self.task.name} / {self.features.name}"
-
-    @contextmanager
-    def stepping(self) -> Iterator[None]:
-        """Limit torch's CPU threads to ``step_threads`` while stepping environments:
-        their tensors are small and extra threads cost more than they give."""
-        before = torch.get_num_threads()
-        if self.device.type == "cpu" and self.step_threads:
-            torch.set_num_threads(min(before, self.step_threads))
-        try:
-            yield
-        finally:
-            torch.set_num_threads(before)
 
 
 # ------------------------------------------------------------------------- checks
@@ -233,7 +112,7 @@ def _resume(value: Any) -> bool | Path:
 # ---------------------------------------------------------------------- builders
 def build_task(node: DictConfig) -> Task:
     """The task's env params and walk, built (so their constructors check every value)."""
-    from torch_sfa.envs import RandomWalk
+    from torch_sfa.envs import AimedWalk, RandomWalk
     from torch_sfa.envs.registry import TASKS
 
     name = node.name
@@ -244,21 +123,21 @@ def build_task(node: DictConfig) -> Task:
         params = TASKS[name].params_type(**fields)
     except ArgumentError as err:
         raise ConfigError(f"task.{err.name}", err.value, err.why) from err
-    walk_cfg = _plain(node.walk)
-    aim_prob = walk_cfg.pop("aim_prob", 0.0)
-    aim_spread = walk_cfg.pop("aim_spread", None)
-    walk = Walk({k: float(v) for k, v in walk_cfg.items()}, float(aim_prob), aim_spread)
+    settings = {k: float(v) if isinstance(v, int) else v for k, v in _plain(node.walk).items()}
+    aim_keys = set(inspect.signature(AimedWalk).parameters) - set(WALK_EXCLUDED)
+    aimed = {k: v for k, v in settings.items() if k in aim_keys}
+    walk = Walk({k: v for k, v in settings.items() if k not in aim_keys}, aimed)
     try:
         RandomWalk(**walk.random_walk)
-        if aim_prob:
-            from torch_sfa.envs import AimedWalk
-
-            AimedWalk(RandomWalk(), **{"aim_prob": aim_prob, "aim_spread": aim_spread or 0.0})
+        if aimed:
+            AimedWalk(RandomWalk(), **aimed)
     except ArgumentError as err:
         raise ConfigError(f"task.walk.{err.name}", err.value, err.why) from err
-    if aim_prob and name != "pong":
+    if aimed.get("aim_prob") and name != "pong":
         raise ConfigError(
-            "task.walk.aim_prob", aim_prob, "must be 0 or null: only Pong has a ball to aim at"
+            "task.walk.aim_prob",
+            aimed["aim_prob"],
+            "must be 0 or null: only Pong has a ball to aim at",
         )
     return Task(name, params, bool(node.time_frame), walk)
 

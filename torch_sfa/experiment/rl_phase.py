@@ -6,7 +6,7 @@ environments: the optimizer asks ``popsize`` parameter vectors per search, each 
 LinearPolicy, and the mean return of its episodes is told back as its fitness.  Averaging
 cuts the noise of a one-episode fitness for much less than the cost of as many extra
 generations: a generation's time goes mostly to per-step overhead, not to the batch size
-(8 episodes per sample took 2x the wall time of 1 on Pong 10x10, docs/results.md).
+(docs/results.md, the near-optimal recipe).
 ``rl.episodes`` and the reward curve count every episode played.
 
 A generation's environment seed and feature noise are derived from ``seed`` and the

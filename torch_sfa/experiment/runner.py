@@ -22,7 +22,7 @@ from tqdm.auto import tqdm
 from torch_sfa import plots
 from torch_sfa.experiment import checkpoint, jobenv, run_dir
 from torch_sfa.experiment import tensorboard_logs as tb
-from torch_sfa.experiment.build import Experiment, build
+from torch_sfa.experiment.build import build
 from torch_sfa.experiment.metrics import summarize, summary_text
 from torch_sfa.experiment.rl_phase import RlHistory, RlPhase
 from torch_sfa.experiment.sfa_phase import (
@@ -31,6 +31,7 @@ from torch_sfa.experiment.sfa_phase import (
     restore_features,
     run_sfa_phase,
 )
+from torch_sfa.experiment.spec import Experiment
 from torch_sfa.seeding import derive_seed
 
 log = logging.getLogger(__name__)

@@ -47,16 +47,38 @@ def _check_number(owner: str, name: str, value: Any, *, zero: bool = True) -> No
 
 
 # ------------------------------------------------------------------------------ task
-@dataclass
-class WalkConfig:
-    """The SFA phase's random walk (``torch_sfa.envs.RandomWalk`` settings; null: its
-    defaults) and, on Pong, ``AimedWalk``'s share of aimed approaches."""
+def _keyword_fields(fn: Any, exclude: tuple[str, ...]) -> list[tuple[str, Any, Any]]:
+    """``(name, Optional[type], default None)`` for each keyword argument of ``fn``: a schema
+    field per argument, null meaning the argument's own default."""
+    hints = typing.get_type_hints(fn)
+    fields = []
+    for p in inspect.signature(fn).parameters.values():
+        if p.name in exclude or p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
+            continue
+        hint = hints.get(p.name, Any)
+        if typing.get_origin(hint) in (typing.Union, types.UnionType):
+            args = [a for a in typing.get_args(hint) if a is not type(None)]
+            hint = args[0] if len(args) == 1 and args[0] in (int, float, bool, str) else Any
+        kind = Any if hint is Any else Optional[hint]  # noqa: UP045 (a runtime type)
+        fields.append((p.name, kind, field(default=None)))
+    return fields
 
-    rate: float | None = None
-    noise: float | None = None
-    retarget_prob: float | None = None
-    aim_prob: float | None = None
-    aim_spread: float | None = None
+
+#: walk arguments that are the walk itself or its seed, not settings
+WALK_EXCLUDED = ("self", "walk", "seed")
+
+
+def walk_schema() -> type:
+    """The SFA phase's walk: ``RandomWalk``'s settings, and ``AimedWalk``'s (Pong: a share of
+    aimed approaches), generated from their signatures; null = their defaults."""
+    from torch_sfa.envs import AimedWalk, RandomWalk
+
+    fields = _keyword_fields(RandomWalk.__init__, WALK_EXCLUDED)
+    fields += _keyword_fields(AimedWalk.__init__, WALK_EXCLUDED)
+    doc = "Walk settings: RandomWalk's and AimedWalk's keyword arguments (null = default)."
+    return dataclasses.make_dataclass(
+        "WalkConfig", fields, namespace={"__doc__": doc, "__module__": __name__}
+    )
 
 
 #: task keys that are not params fields of the environment
@@ -77,7 +99,8 @@ def task_schema(name: str, params_type: type) -> type:
     hints = typing.get_type_hints(params_type)
     fields: list[tuple[str, Any, Any]] = [("name", str, field(default=name))]
     fields += [("time_frame", bool, field(default=False))]
-    fields += [("walk", WalkConfig, field(default_factory=WalkConfig))]
+    walk = walk_schema()
+    fields += [("walk", walk, field(default_factory=walk))]
     for f in dataclasses.fields(params_type):
         fields.append((f.name, _optional(hints[f.name]), field(default=None)))
     doc = f"Task ``{name}``: {params_type.__name__} fields (null = default), time frame, walk."
@@ -131,21 +154,10 @@ class FeaturesConfig:
 def builds(factory: Any, *, exclude: tuple[str, ...] = ("seed",)) -> type:
     """A schema of ``factory``'s keyword arguments (null = the factory's default) with its
     ``_target_``: what hydra-zen's ``builds(populate_full_signature=True)`` gives."""
-    hints = typing.get_type_hints(factory)
-    fields: list[tuple[str, Any, Any]] = [
-        ("_target_", str, field(default=f"{factory.__module__}.{factory.__qualname__}"))
-    ]
-    for p in inspect.signature(factory).parameters.values():
-        if p.name in exclude or p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
-            continue
-        hint = hints.get(p.name, Any)
-        if typing.get_origin(hint) in (typing.Union, types.UnionType):
-            args = [a for a in typing.get_args(hint) if a is not type(None)]
-            hint = args[0] if len(args) == 1 and args[0] in (int, float, bool, str) else Any
-        kind = Any if hint is Any else Optional[hint]  # noqa: UP045 (a runtime type)
-        fields.append((p.name, kind, field(default=None)))
+    target = f"{factory.__module__}.{factory.__qualname__}"
+    fields = [("_target_", str, field(default=target)), *_keyword_fields(factory, exclude)]
     name = "".join(w.title() for w in factory.__name__.split("_")) + "Config"
-    doc = f"Arguments of ``{factory.__module__}.{factory.__name__}`` (null = its default)."
+    doc = f"Arguments of ``{target}`` (null = its default)."
     return dataclasses.make_dataclass(
         name, fields, namespace={"__doc__": doc, "__module__": __name__}
     )
@@ -280,9 +292,17 @@ class Config:
     paths: PathsConfig = field(default_factory=PathsConfig)
 
 
+def stack_factories() -> tuple[Any, ...]:
+    """The stack factories a ``features`` config can name: each gets a schema
+    ``stack/<name>_schema`` (a features YAML puts it at ``stack``). A new feature pipeline is
+    one factory here and one ``conf/features/*.yaml``."""
+    from torch_sfa import stacks
+
+    return (stacks.sfa_stack, stacks.pca_stack, stacks.pca_ica_stack)
+
+
 def register_configs() -> None:
     """Store the schemas in Hydra's ConfigStore (idempotent; train.py imports this)."""
-    from torch_sfa import stacks
     from torch_sfa.envs import registry
 
     cs = ConfigStore.instance()
@@ -290,7 +310,7 @@ def register_configs() -> None:
     for name, dynamics in registry.TASKS.items():
         cs.store(group="task", name=f"{name}_schema", node=task_schema(name, dynamics.params_type))
     cs.store(group="features", name="features_schema", node=FeaturesConfig)
-    for factory in (stacks.sfa_stack, stacks.pca_stack, stacks.pca_ica_stack):
+    for factory in stack_factories():
         cs.store(group="stack", name=f"{factory.__name__}_schema", node=builds(factory))
     cs.store(group="optimizer", name="fem_schema", node=FEMConfig)
     cs.store(group="optimizer", name="hill_climber_schema", node=HillClimberConfig)

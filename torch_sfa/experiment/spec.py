@@ -1,0 +1,133 @@
+"""The typed objects an experiment is made of: what ``build`` returns and the phases take.
+
+``Task`` (a registered env task with its params, time frame and walk), ``Walk``,
+``Features`` (the policy-feature settings and the stack factory) and ``Experiment`` (all of
+it plus the run settings). Plain frozen dataclasses: build them by hand in a test or a
+notebook, no config needed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+
+from torch_sfa.experiment.schema import AnalysisConfig, CollectConfig, LoggingConfig, RlConfig
+
+Policy = Callable[[Tensor, Any], Tensor]
+OptimizerFactory = Callable[[Tensor, int], Any]
+
+
+@dataclass(frozen=True)
+class Walk:
+    """The SFA phase's policy: ``RandomWalk`` keywords and, when ``aimed["aim_prob"]`` > 0,
+    ``AimedWalk`` keywords around it."""
+
+    random_walk: Mapping[str, Any]
+    aimed: Mapping[str, Any] = field(default_factory=dict)
+
+    def make(self, seed: int) -> Policy:
+        """``RandomWalk(seed + 1)``, wrapped in ``AimedWalk(seed + 2)`` when aiming
+        (Pong: return a share of the balls, docs/results.md)."""
+        from torch_sfa.envs import AimedWalk, RandomWalk
+
+        walk = RandomWalk(**self.random_walk, seed=seed + 1)
+        if not self.aimed.get("aim_prob"):
+            return walk
+        return AimedWalk(walk, **self.aimed, seed=seed + 2)
+
+
+@dataclass(frozen=True)
+class Task:
+    """One registered task with its params, time frame and SFA-phase walk."""
+
+    name: str
+    params: Any
+    time_frame: bool
+    walk: Walk
+
+    def make_env(self, num_envs: int, device: torch.device, seed: int) -> Any:
+        """``num_envs`` environments; frames go to a ring of buffers (``collect`` copies
+        them and a rollout uses each observation once)."""
+        from torch_sfa.envs.registry import make_env
+
+        return make_env(
+            self.name,
+            num_envs,
+            self.params,
+            time_frame=self.time_frame,
+            device=device,
+            seed=seed,
+            reuse_buffers=True,
+        )
+
+    @property
+    def frame_shape(self) -> tuple[int, ...]:
+        from torch_sfa.envs.registry import TASKS
+
+        h, w = TASKS[self.name].frame_shape(self.params)
+        return (2, h, w) if self.time_frame else (h, w)
+
+    @property
+    def driving_force_names(self) -> tuple[str, ...]:
+        from torch_sfa.envs.registry import TASKS
+
+        return tuple(TASKS[self.name].driving_force_names)
+
+
+@dataclass(frozen=True)
+class Features:
+    """The policy-feature settings; ``stack(seed)`` builds the unfitted stack (None: none)."""
+
+    name: str
+    source: str
+    k: int | str
+    select: str
+    standardize: bool
+    rl_noise_std: float
+    stack: Callable[[int], nn.Module] | None
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """Everything ``run`` needs, as objects. ``config`` is the resolved plain config (for
+    the checkpoint and TensorBoard), never read for settings."""
+
+    seed: int
+    device: torch.device
+    threads: int
+    step_threads: int | None
+    resume: bool | Path
+    task: Task
+    features: Features
+    optimizer: OptimizerFactory
+    optimizer_name: str
+    collect: CollectConfig
+    analysis: AnalysisConfig
+    rl: RlConfig
+    logging: LoggingConfig
+    output_dir: Path
+    outputs_root: Path
+    config: dict[str, Any]
+    hparams: dict[str, Any]
+
+    @property
+    def title(self) -> str:
+        return f"{self.task.name} / {self.features.name}"
+
+    @contextmanager
+    def stepping(self) -> Iterator[None]:
+        """Limit torch's CPU threads to ``step_threads`` while stepping environments:
+        their tensors are small and extra threads cost more than they give."""
+        before = torch.get_num_threads()
+        if self.device.type == "cpu" and self.step_threads:
+            torch.set_num_threads(min(before, self.step_threads))
+        try:
+            yield
+        finally:
+            torch.set_num_threads(before)
