@@ -87,7 +87,7 @@ def main() -> None:
         f"  ours    {DEFAULTS}: {_fmt(evals_to_target(DEFAULTS, budget=args.budget), args.budget)}"
     )
     print(f"  PyBrain {PYBRAIN}: {_fmt(evals_to_target(PYBRAIN, budget=args.budget), args.budget)}")
-    print("  (reference from the issue: CMA-ES, `cma` package, about 1200 evaluations)")
+    print("  (reference: CMA-ES, the `cma` package, about 1200 evaluations)")
     for threads in sorted({torch.get_num_threads(), 1}, reverse=True):
         torch.set_num_threads(threads)
         one = overhead_us(popsize=1)
