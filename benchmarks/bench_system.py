@@ -6,9 +6,9 @@ batched, beside a per-step loop in the thesis' style, measured in the same run.
 2. Batched, full batch: ``N = R x P`` (default 4096) environments, each step renders N
    frames, runs the stack on the (N, D) batch and one LinearPolicy evaluation, for a fixed
    number of steps (no episode ends: the throughput of the parts).
-3. Batched generation: ``torch_sfa.rl.rollout`` (finished episodes masked, the batch stays N
-   until the last episode ends) and ``results_rl.compact_rollout`` (finished episodes are
-   dropped) on the same parameters; env steps = steps inside episodes.
+3. Batched generation: ``torch_sfa.rl.rollout``, the RL phase's rollout (finished episodes
+   drop out of the feature and policy computation, the env steps only the active ones);
+   env steps = steps inside episodes.
 4. Thesis style, one environment: per step one Pillow frame (drawn at 4x, box-downsampled,
    ``bench_envs.pillow_pong``), one stack forward on a (1, D) tensor, one policy evaluation
    and one physics step; with the time per part.
@@ -19,20 +19,17 @@ batched, beside a per-step loop in the thesis' style, measured in the same run.
 from __future__ import annotations
 
 import argparse
-import os
-import sys
 import time
 
 import numpy as np
 import torch
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bench_envs import pillow_pong  # noqa: E402
-from results_rl import compact_rollout  # noqa: E402
+# a sibling script: run as a script, this file's folder is on sys.path
+from bench_envs import pillow_pong
 
-from torch_sfa import fit, sfa_stack  # noqa: E402
-from torch_sfa.envs import Pong, collect  # noqa: E402
-from torch_sfa.rl import LinearPolicy, rollout  # noqa: E402
+from torch_sfa import fit, sfa_stack
+from torch_sfa.envs import Pong, collect
+from torch_sfa.rl import LinearPolicy, rollout
 
 
 def main() -> None:
@@ -99,16 +96,8 @@ def main() -> None:
     t_ref = time.perf_counter() - t
     steps_ref = int(ref.lengths.sum())
     print(
-        f"batched generation, torch_sfa.rl.rollout (masked): {steps_ref:,} env steps in "
+        f"batched generation, torch_sfa.rl.rollout: {steps_ref:,} env steps in "
         f"{t_ref:.2f}s = {steps_ref / t_ref:,.0f} env steps/s ({ref.steps} batch steps)"
-    )
-    t = time.perf_counter()
-    ret, lengths, steps_c = compact_rollout(env, features, params, 1000, source="frames", seed=5)
-    t_c = time.perf_counter() - t
-    same = torch.equal(ret, ref.returns.double()) and torch.equal(lengths, ref.lengths)
-    print(
-        f"batched generation, compact_rollout (finished dropped): {steps_c:,} env steps in "
-        f"{t_c:.2f}s = {steps_c / t_c:,.0f} env steps/s (same returns: {same})"
     )
 
     # 4. thesis style: one env, one Pillow frame, one (1, D) stack pass, one policy per step
@@ -142,8 +131,7 @@ def main() -> None:
     print(f"thesis-style per-step loop: {loop:,.0f} env steps/s  (per step: {parts})")
     print(
         f"ratio batched/per-step: full batch {full / loop:,.0f}x, "
-        f"masked generation {steps_ref / t_ref / loop:,.0f}x, "
-        f"compact generation {steps_c / t_c / loop:,.0f}x"
+        f"generation {steps_ref / t_ref / loop:,.0f}x"
     )
     _ = np  # numpy is used through pillow_pong's arrays
 

@@ -24,8 +24,8 @@ where metrics.json has ``run_last500_reward``), ``rl s`` = RL phase seconds, ``j
 job wall time (first line of the job's train.log to metrics.json), ``steps/s`` = RL env
 steps per second of rollout.
 
-The filter is a trailing moving average over ``--filter`` episodes (default episodes/50; the
-thesis says only "low-pass filtered").
+The filter is ``torch_sfa.analysis.moving_average``, a trailing moving average over ``--filter``
+episodes (default episodes/50; the thesis says only "low-pass filtered").
 """
 
 from __future__ import annotations
@@ -40,7 +40,10 @@ import time
 from datetime import datetime
 from pathlib import Path
 
+import torch
 import yaml
+
+from torch_sfa.analysis import moving_average
 
 ROOT = Path(__file__).resolve().parents[1]
 ORDER = ["driving_force", "driving_force_noise", "sfa_driving_force", "pca", "pca_ica", "sfa"]
@@ -165,14 +168,9 @@ def table(jobs: list[dict]) -> str:
     return "\n".join(rows)
 
 
-def smooth(y: list[float], window: int) -> list[float]:
-    out, acc = [], 0.0
-    for i, v in enumerate(y):
-        acc += v
-        if i >= window:
-            acc -= y[i - window]
-        out.append(acc / min(i + 1, window))
-    return out
+def smooth(curve: list[float], window: int) -> list[float]:
+    """``torch_sfa.analysis.moving_average`` of a metrics.json curve (trailing window)."""
+    return moving_average(torch.tensor(curve, dtype=torch.float64), window).tolist()
 
 
 def figure(jobs: list[dict], path: Path, window: int | None) -> Path | None:

@@ -1,0 +1,69 @@
+"""The SFA phase of ``train.py`` for the result tests: the real config, built, and the phase
+functions, so a test measures what a run measures (no second set of walks, stacks or envs)."""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+from hydra import compose, initialize_config_dir
+from torch import nn
+
+from torch_sfa.experiment import Experiment, build
+from torch_sfa.experiment.features import PolicyFeatures
+from torch_sfa.experiment.sfa_phase import (
+    Data,
+    SfaAnalysis,
+    collect_walk_data,
+    fit_policy_features,
+    fit_stack,
+    make_stack,
+)
+
+CONF = Path(__file__).resolve().parents[2] / "conf"
+
+
+def experiment(*overrides: str) -> Experiment:
+    """``build`` of the config ``python train.py <overrides>`` composes (nothing is written)."""
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        cfg = compose("config", overrides=[*overrides, f"paths.output_dir={tempfile.gettempdir()}"])
+    return build(cfg)
+
+
+def walk_data(exp: Experiment, tag: str = "collect", frames: int | None = None) -> Data:
+    """The task's random-walk data: ``collect.frames`` (tag "collect", the training set) or
+    ``analysis.frames`` (tag "analysis", the fresh set) unless ``frames`` is given."""
+    if frames is None:
+        frames = exp.collect.frames if tag == "collect" else exp.analysis.frames
+    return collect_walk_data(
+        exp.task,
+        frames=frames,
+        envs=exp.collect.envs,
+        seed=exp.seed,
+        source=exp.features.source,
+        tag=tag,
+    )
+
+
+def fitted_stack(exp: Experiment, train: Data) -> nn.Module:
+    """The experiment's stack (seeded as in a run), fitted on ``train``."""
+    stack = make_stack(exp)
+    fit_stack(stack, train)
+    return stack
+
+
+def policy_features(
+    exp: Experiment, stack: nn.Module, train: Data, fresh: Data
+) -> tuple[PolicyFeatures, SfaAnalysis]:
+    """``fit_policy_features`` with the experiment's feature settings."""
+    f = exp.features
+    return fit_policy_features(
+        stack,
+        train,
+        fresh,
+        names=exp.task.driving_force_names,
+        k=f.k,
+        select_by=f.select,
+        standardize=f.standardize,
+        rl_noise_std=f.rl_noise_std,
+    )

@@ -1,0 +1,66 @@
+"""The results scripts measure what train.py measures: they compose its config and call its
+phases (benchmarks/results_sfa_tables.py, benchmarks/results_ceiling.py)."""
+
+import importlib.util
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from torch_sfa.experiment.sfa_phase import run_sfa_phase
+
+from .pipeline import experiment
+
+ROOT = Path(__file__).resolve().parents[2]
+TINY = ["features.stack.layers=2", "features.stack.out_features=16"]
+
+
+def _script(name: str):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # its dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture
+def threads():
+    before = torch.get_num_threads()
+    yield
+    torch.set_num_threads(before)
+
+
+def test_sfa_tables_print_the_sfa_phase_of_train_py(tmp_path, capsys, threads):
+    args = ["--task", "pong", "--sizes", "5", "--envs", "4", "--steps", "150"]
+    args += ["--test-steps", "50", "--seed", "3", "--threads", "1", "--out", str(tmp_path), *TINY]
+    _script("results_sfa_tables").main(args)
+    out = capsys.readouterr().out
+    exp = experiment(
+        "task=pong", "task.image_size=5", "collect.envs=4", "collect.frames=600",
+        "analysis.frames=200", "seed=3", "logging.progress=false", *TINY,
+    )  # fmt: skip
+    _, analysis = run_sfa_phase(exp)
+    want = " ".join(f"{n}={abs(c['corr']):.3f}" for n, c in analysis.correlation.items())
+    assert f"5x5: {want}" in out
+    assert "| ball_x | " in out and "(0.866)" in out  # the thesis's 5x5 value, table 4.1
+    assert f"| 5x5 | 25/25 | {analysis.eta_input_min:.2f} |" in out
+    assert (tmp_path / "eta_pong_5x5.png").is_file() and (
+        tmp_path / "eta_heatmap_pong.png"
+    ).is_file()
+
+
+def test_sfa_tables_refuse_a_bad_override_naming_its_key(capsys):
+    with pytest.raises(SystemExit, match="task.walk.aim_prob"):
+        _script("results_sfa_tables").main(["--task", "cartpole", "--aim-prob", "0.2"])
+
+
+def test_ceiling_reads_a_train_py_run(tmp_path):
+    run = tmp_path / "run"
+    cmd = [sys.executable, "train.py", "experiment=smoke", "task.image_size=5", *TINY]
+    cmd += ["logging.figures=false", f"hydra.run.dir={run}", f"paths.outputs={tmp_path}"]
+    subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True)
+    script = [sys.executable, "benchmarks/results_ceiling.py", str(run), "--episodes", "8"]
+    out = subprocess.run(script, cwd=ROOT, check=True, capture_output=True, text=True).stdout
+    assert "linear imitation of the tracker: R^2" in out and "the run's search" in out
