@@ -98,7 +98,7 @@ def test_a_broken_checkpoint_gets_one_clear_error(tiny, tmp_path, content):
 def test_pickle_only_payloads_are_refused_by_load(tmp_path):
     """load() uses weights_only=True: a plain pickle of an object is not a checkpoint."""
     path = tmp_path / "checkpoint.pt"
-    path.write_bytes(pickle.dumps({"version": checkpoint.VERSION}))
+    path.write_bytes(pickle.dumps({"version": checkpoint.VERSION}, protocol=2))
     with pytest.raises(ConfigError, match="cannot be read"):
         checkpoint.load(path)
 

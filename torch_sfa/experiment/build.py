@@ -275,6 +275,9 @@ def build(cfg: DictConfig) -> Experiment:
             raise ConfigError(
                 "features.k", features.k, f"is larger than the {width} inputs ({features.source})"
             )
+    if rl.max_steps is None and not isinstance(getattr(task.params, "max_steps", None), int):
+        why = f"must be set: the {task.name} params have no max_steps to cap the rollouts"
+        raise ConfigError("rl.max_steps", None, why)
     threads = resolve_threads(cfg.threads, jobenv.parallel_jobs())
     config = OmegaConf.to_container(cfg, resolve=True, enum_to_str=True)
     assert isinstance(config, dict)

@@ -124,7 +124,7 @@ class RlPhase:
         self.policy = LinearPolicy(features.out_features, bias=rl.bias)
         center = torch.zeros(self.runs, self.policy.num_params, device=self.device)
         self.optimizer = make_optimizer(center, derive_seed(seed, "opt"))
-        self.max_steps = int(rl.max_steps or env.params.max_steps)
+        self.max_steps = int(rl.max_steps or env.params.max_steps)  # build() checks one is set
         self.history = RlHistory()
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
