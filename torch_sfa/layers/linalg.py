@@ -1,8 +1,9 @@
 """Float64 statistics and linear algebra shared by the projection layers.
 
-`Moments` accumulates count, sum and scatter; `whitener`, `output_count` and `fix_signs`
-turn a covariance into kept directions with a deterministic sign; `Projector` applies a
-fitted ``(x - mean) @ projection`` fast in the input's dtype.
+`Moments` accumulates count, sum and scatter; `sphering` (SFA), `whitener` (PCA),
+`output_count` and `fix_signs` turn a covariance into kept directions with a deterministic
+sign, deciding the rank on the correlation matrix (independent of the columns' units);
+`Projector` applies a fitted ``(x - mean) @ projection`` fast in the input's dtype.
 """
 
 from __future__ import annotations
@@ -55,16 +56,60 @@ class Moments:
         return self.shift + m, (cov + cov.T) * 0.5
 
 
+def _correlation(cov: Tensor, name: str) -> tuple[Tensor, Tensor, Tensor]:
+    """(live, scale, corr): the columns with non-zero variance, their 1/std and their
+    correlation matrix. Constant columns (exact zero variance: the shifted samples are exact
+    zeros) are left out, so their coefficients stay exact zeros."""
+    var = cov.diagonal()
+    live = (var > 0).nonzero().squeeze(1)
+    if live.numel() == 0 or not bool(torch.isfinite(var).all()):
+        raise ValueError(f"{name}: the input is constant (zero covariance); nothing to fit")
+    scale = var[live].rsqrt()
+    corr = cov[live][:, live] * scale[:, None] * scale
+    return live, scale, (corr + corr.T) * 0.5
+
+
+def _kept(evals: Tensor, rank_tol: float) -> Tensor:
+    """Which ascending eigenvalues of a correlation matrix are above rank_tol * largest."""
+    return evals > rank_tol * evals[-1]
+
+
 def whitener(cov: Tensor, rank_tol: float, name: str) -> tuple[Tensor, Tensor, int]:
     """Eigen-decompose cov; return (eigvecs, eigvals) of the kept directions, descending,
-    and the number of dropped directions (eigenvalue <= rank_tol * largest)."""
-    evals, evecs = torch.linalg.eigh(cov)
-    top = evals[-1]
-    if not bool(torch.isfinite(top)) or top <= 0:
-        raise ValueError(f"{name}: the input is constant (zero covariance); nothing to fit")
-    keep = evals > rank_tol * top
-    vals, vecs = evals[keep].flip(0), evecs[:, keep].flip(1)
+    and the number of dropped directions.
+
+    The rank is decided on the correlation matrix, so rescaling one input column (changing
+    its units) never changes it; the kept directions are the leading eigenvectors of cov
+    itself (principal axes in the input's units), less any whose eigenvalue rounds to <= 0
+    (variances more than ~1e12 apart: use SFA's `sphering` there). Constant columns get
+    exact zero rows."""
+    live, _, corr = _correlation(cov, name)
+    rank = int(_kept(torch.linalg.eigvalsh(corr), rank_tol).sum())
+    evals, evecs = torch.linalg.eigh(cov[live][:, live])
+    keep = torch.zeros_like(evals, dtype=torch.bool)
+    keep[evals.numel() - rank :] = True
+    keep &= evals > 0
+    vals = evals[keep].flip(0)
+    vecs = cov.new_zeros(cov.shape[0], vals.numel())
+    vecs[live] = evecs[:, keep].flip(1)
     return vecs, vals, int(cov.shape[0] - vals.numel())
+
+
+def sphering(cov: Tensor, rank_tol: float, name: str) -> tuple[Tensor, int]:
+    """(W, deficit): a (D, r) matrix with W^T cov W = I over the kept directions, and the
+    number D - r of dropped ones.
+
+    Computed in the standardized basis: cov = S^-1 R S^-1 with S = diag(1/std), R = V L V^T,
+    W = S V L^-1/2 over the eigenvalues of R above rank_tol * largest. The rank decision
+    and the conditioning of the eigenproblem are therefore independent of each column's
+    scale; constant columns get exact zero rows."""
+    live, scale, corr = _correlation(cov, name)
+    evals, evecs = torch.linalg.eigh(corr)
+    keep = _kept(evals, rank_tol)
+    sub = evecs[:, keep] * evals[keep].rsqrt() * scale[:, None]
+    white = cov.new_zeros(cov.shape[0], sub.shape[1])
+    white[live] = sub
+    return white, int(cov.shape[0] - sub.shape[1])
 
 
 def output_count(

@@ -10,7 +10,7 @@ from torch import Tensor
 from .arguments import check_choice
 from .base import FitStats, ProjectionLayer
 from .data import SUPPORTED_DTYPES
-from .linalg import Moments, fix_signs, output_count, whitener
+from .linalg import Moments, fix_signs, output_count, sphering
 
 #: time steps are processed in blocks of about this many elements (float64 copies)
 _BLOCK_ELEMENTS = 1 << 23
@@ -35,8 +35,10 @@ class SFA(ProjectionLayer):
     ``x[t] - x[t-1]``).
 
     The solve whitens the covariance (ddof=0, i.e. the temporal average <.> of the
-    thesis), dropping directions with eigenvalue <= ``rank_tol`` * largest (constant
-    pixels give exact zeros; the count is ``rank_deficit``), then takes the eigenvectors
+    thesis) in the standardized basis (`sphering`): constant columns are left out (their
+    coefficients are exact zeros) and directions whose eigenvalue of the correlation matrix
+    is <= ``rank_tol`` * its largest are dropped, so the rank does not depend on the units
+    of any input column (the count is ``rank_deficit``). It then takes the eigenvectors
     of the whitened difference covariance, ascending. On the fitting data the outputs
     have zero mean, unit variance (ddof=0) and are decorrelated; ``delta[j]`` is the mean
     squared forward difference of output j, ascending (slowest first).
@@ -108,9 +110,9 @@ class SFA(ProjectionLayer):
                 "or a sequence boundary"
             )
         mean, cov = st.moments.mean_cov()
-        vecs, vals, deficit = whitener(cov, self.rank_tol, name)
-        white = vecs * vals.rsqrt()
-        k = output_count(name, self.out_features, vals.numel(), deficit, cov.shape[0], self.clip)
+        white, deficit = sphering(cov, self.rank_tol, name)
+        rank = white.shape[1]
+        k = output_count(name, self.out_features, rank, deficit, cov.shape[0], self.clip)
         dcov = white.T @ (st.dscatter / st.nd) @ white
         dvals, dvecs = torch.linalg.eigh((dcov + dcov.T) * 0.5)
         self.mean = mean
