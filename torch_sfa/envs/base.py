@@ -16,7 +16,7 @@ from torch import Tensor
 
 from torch_sfa.seeding import seeded_generator
 
-from .checks import check_action, check_active, check_dtype, check_int
+from .checks import HALF_DTYPES, check_action, check_active, check_dtype, check_int
 from .dynamics import Dynamics, put_state, take_state, where_state
 
 
@@ -28,7 +28,17 @@ class VectorEnv:
     ``(B, H, W)``, or ``(B, 2, H, W)`` with ``time_frame=True`` (current frame first,
     then the previous one; the first frame of an episode is paired with itself, so no
     frame of the last episode leaks in). ``info["episode_starts"]`` ``(B,)`` marks the
-    environments whose ``obs`` is the first frame of an episode.
+    environments whose ``obs`` is the first frame of an episode. On a step where an
+    episode ended, ``info`` also holds ``"final_obs"`` ``(B, *observation_shape)``, the
+    observation the ended episode's last step produced (Gymnasium 1.x's same-step autoreset
+    name; rows where ``episode_starts`` is False repeat ``obs``), ``"_final_obs"`` (the
+    ``episode_starts`` mask, Gymnasium's spelling) and ``"final_driving_force"`` ``(B, F)``
+    likewise; on other steps these keys are absent (nothing is rendered or copied).
+
+    ``dtype`` is the observations' dtype. float16 and bfloat16 envs simulate and render
+    in float32 (``compute_dtype``) and cast each frame: half precision would wreck the
+    anti-aliasing (NaN, negative pixels) and the physics; their state, actions, rewards
+    and driving force stay float32.
 
     ``params=None`` means the defaults of ``dynamics.params_type``. ``seed=None`` draws
     fresh entropy. ``reuse_buffers=True`` renders into a ring of three preallocated frame
@@ -55,6 +65,7 @@ class VectorEnv:
         self.params = dynamics.make_params(params)
         self.num_envs = check_int(self.name, "num_envs", num_envs, 1)
         self.dtype = check_dtype(self.name, dtype)
+        self.compute_dtype = torch.float32 if dtype in HALF_DTYPES else dtype
         self.time_frame = bool(time_frame)
         self.device = torch.device(device) if device is not None else torch.device("cpu")
         self.generator = seeded_generator(seed, self.device)
@@ -110,7 +121,7 @@ class VectorEnv:
     def render(self) -> Tensor:
         """``(B, H, W)`` frame of the current state."""
         self._require_reset()
-        return self.dynamics.render(self._state, self.params)
+        return self.dynamics.render(self._state, self.params).to(self.dtype)
 
     # -------------------------------------------------------------------- API
     @torch.no_grad()
@@ -139,14 +150,17 @@ class VectorEnv:
         """
         self._require_reset()
         owner = f"{self.name}.step"
-        action = check_action(owner, action, self.num_envs, self.device, self.dtype)
+        action = check_action(owner, action, self.num_envs, self.device, self.compute_dtype)
         active = check_active(owner, active, self.num_envs, self.device)
         if active is not None and not bool(active.all()):
             return self._step_active(action, active)
         state, reward, terminated, truncated = self.dynamics.step(self._state, action, self.params)
         done = terminated | truncated
         any_done = bool(done.any())
+        ended = None
         if any_done:
+            idx = done.nonzero().squeeze(1)
+            ended = (idx, take_state(state, idx), self._frame[idx])
             state = where_state(done, self._fresh(self.num_envs), state)
         self._state = state
         frame = self._draw(state)
@@ -155,7 +169,10 @@ class VectorEnv:
                 torch.where(done[:, None, None], frame, self._frame) if any_done else self._frame
             )
         self._frame = frame
-        return self._obs(), reward, terminated, truncated, {"episode_starts": done}
+        obs, info = self._obs(), {"episode_starts": done}
+        if ended is not None:
+            info.update(self._finals(obs, done, *ended))
+        return obs, reward, terminated, truncated, info
 
     def _step_active(
         self, action: Tensor, active: Tensor
@@ -163,12 +180,19 @@ class VectorEnv:
         """``step`` of the active environments only: the frozen ones cost nothing but a copy
         (a rollout whose episodes end at different times shrinks as they finish)."""
         idx = active.nonzero().squeeze(1)
+        if idx.numel() == 0:  # nothing moves
+            reward = torch.zeros(self.num_envs, dtype=self.compute_dtype, device=self.device)
+            stopped = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+            return self._obs(), reward, stopped, stopped.clone(), {"episode_starts": stopped}
         sub, r, te, tr = self.dynamics.step(take_state(self._state, idx), action[idx], self.params)
         done = te | tr
+        ended = None
         if bool(done.any()):
+            rows = done.nonzero().squeeze(1)
+            ended = (idx[rows], take_state(sub, rows), self._frame[idx[rows]])
             sub = where_state(done, self._fresh(idx.numel()), sub)
         self._state = put_state(self._state, idx, sub)
-        frame_sub = self.dynamics.render(sub, self.params)
+        frame_sub = self.dynamics.render(sub, self.params).to(self.dtype)
         if self.time_frame:
             prev = self._prev.clone()
             prev[idx] = torch.where(done[:, None, None], frame_sub, self._frame[idx])
@@ -180,27 +204,40 @@ class VectorEnv:
         terminated = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
         truncated = torch.zeros_like(terminated)
         reward[idx], terminated[idx], truncated[idx] = r, te, tr
-        return (
-            self._obs(),
-            reward,
-            terminated,
-            truncated,
-            {"episode_starts": terminated | truncated},
-        )
+        obs, starts = self._obs(), terminated | truncated
+        info = {"episode_starts": starts}
+        if ended is not None:
+            info.update(self._finals(obs, starts, *ended))
+        return obs, reward, terminated, truncated, info
+
+    def _finals(
+        self, obs: Tensor, done: Tensor, idx: Tensor, ended: Any, prev: Tensor
+    ) -> dict[str, Tensor]:
+        """The ``info`` entries of a step where the episodes in rows ``idx`` ended: their last
+        observation (``ended``: their state before the reset; ``prev``: their frame before
+        the step) and driving force; the other rows repeat ``obs`` and the driving force."""
+        frame = self.dynamics.render(ended, self.params).to(self.dtype)
+        final_obs = obs.clone()
+        final_obs[idx] = torch.stack((frame, prev), dim=1) if self.time_frame else frame
+        force = self.dynamics.driving_force(self._state).clone()
+        force[idx] = self.dynamics.driving_force(ended).to(force.dtype)
+        return {"final_obs": final_obs, "_final_obs": done, "final_driving_force": force}
 
     # ---------------------------------------------------------------- helpers
     def _fresh(self, n: int) -> Any:
-        return self.dynamics.reset(self.params, n, self.generator, self.device, self.dtype)
+        return self.dynamics.reset(self.params, n, self.generator, self.device, self.compute_dtype)
 
     def _draw(self, state: Any) -> Tensor:
         if not self.reuse_buffers:
-            return self.dynamics.render(state, self.params)
+            return self.dynamics.render(state, self.params).to(self.dtype)
         if not self._buffers:
             shape = (self.num_envs, *self.frame_shape)
             opts = {"device": self.device, "dtype": self.dtype}
             self._buffers = [torch.empty(shape, **opts) for _ in range(3)]
         buf = self._buffers[self._next_buffer]
         self._next_buffer = (self._next_buffer + 1) % len(self._buffers)
+        if self.compute_dtype != self.dtype:
+            return buf.copy_(self.dynamics.render(state, self.params))
         return self.dynamics.render(state, self.params, out=buf)
 
     def _obs(self) -> Tensor:

@@ -16,6 +16,8 @@ from torch import Tensor
 from torch_sfa.errors import ArgumentError
 
 FLOAT_DTYPES = (torch.float16, torch.bfloat16, torch.float32, torch.float64)
+#: observation dtypes simulated and rendered in float32, then cast (see ``VectorEnv``)
+HALF_DTYPES = (torch.float16, torch.bfloat16)
 
 
 def check_int(owner: str, name: str, value: Any, minimum: int) -> int:
