@@ -95,6 +95,16 @@ class SearchOptimizer:
             raise ValueError(
                 f"{type(self).__name__}.load_state_dict: missing keys {sorted(missing)}"
             )
+        for k in ("center", "cov"):  # the (R, d) of the search; settings may differ
+            if k not in fields:
+                continue
+            new, old = torch.as_tensor(state_dict[k]), getattr(self.state, k)
+            if new.shape != old.shape:
+                raise ValueError(
+                    f"{type(self).__name__}.load_state_dict: '{k}' has shape "
+                    f"{tuple(new.shape)}, this search has {tuple(old.shape)}; build it with a "
+                    "center of the saved (R, d) shape"
+                )
         self.state = self.state_type(**{k: state_dict[k].clone() for k in fields})
         self.unbatched = bool(state_dict.get("unbatched", self.unbatched))
         if "generator" in state_dict:

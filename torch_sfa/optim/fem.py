@@ -125,7 +125,14 @@ def fem_init(
         if s.shape[-1] != d or not ((s > 0) & torch.isfinite(s)).all():
             why = f"must be finite and > 0, a scalar or (..., {d}) (shape {tuple(s.shape)})"
             raise ArgumentError(name, "std", std, why)
-        cov = torch.diag_embed(s**2)
+        var, info = s**2, torch.finfo(s.dtype)
+        if not ((var >= info.tiny) & torch.isfinite(var)).all():
+            why = (
+                f"must have a variance std**2 representable in {s.dtype} (std between "
+                f"{info.tiny**0.5:.3g} and {info.max**0.5:.3g})"
+            )
+            raise ArgumentError(name, "std", std, why)
+        cov = torch.diag_embed(var)
     else:
         cov = torch.as_tensor(cov, **kw)
         if cov.ndim >= 1 and cov.shape[-1] == d and (cov.ndim == 1 or cov.shape[-2:] != (d, d)):
