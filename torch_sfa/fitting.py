@@ -1,15 +1,39 @@
-"""fit(module, data): layer-by-layer fitting of an nn.Sequential, like an MDP Flow."""
+"""fit(module, data): layer-by-layer fitting of an nn.Sequential, like an MDP Flow.
+
+The rules `fit` follows, in one place:
+
+- Structure: the leaves of nested nn.Sequential containers, in order (`leaves`). Any other
+  module is one leaf; a leaf that is not itself fittable but holds fittable layers (an
+  nn.ModuleList, a custom wrapper) is refused with a TypeError naming it, since fit cannot
+  know the order its forward uses them in.
+- Modes: fittable layers, `torch_sfa.Noise` and torch's dropout layers (the regularisers
+  whose training-mode noise is the point, `TRAIN_DURING_FIT`) run in training mode; every
+  other module (BatchNorm, custom modules) runs in eval mode, so fitting changes no state
+  but that of the fitted layers. The module is returned in eval mode.
+- Randomness: every seeded `Noise` is reseeded at the start (`Noise.reseed`), so a fit is a
+  function of the stack's configuration, its seeds and the data: refitting gives the
+  state a fresh stack would get.
+- Failure: if fitting stops early (an error, KeyboardInterrupt), every layer whose fit did
+  not finish in this call is reset (unfitted), in memory and streaming alike; the layers
+  before it keep their new fit. Bad arguments (episode starts of the wrong shape, an
+  empty batch) are refused at entry, before any layer changes.
+- Runs without autograd and outside inference mode (fitted buffers are ordinary tensors),
+  also when called under ``torch.inference_mode()``.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
-import torch
 from torch import Tensor, nn
 
-from .layers.base import is_fittable
-from .layers.data import Chunk, is_stream_factory, iter_chunks
+from .layers.base import fitting_mode, is_fittable
+from .layers.data import Chunk, check_nonempty, check_starts, is_stream_factory, iter_chunks
+from .layers.noise import Noise
+
+#: leaf types that keep training mode during `fit` (everything else not fitted runs in eval)
+TRAIN_DURING_FIT: tuple[type[nn.Module], ...] = (Noise, nn.modules.dropout._DropoutNd)
 
 
 def leaves(module: nn.Module) -> list[nn.Module]:
@@ -17,6 +41,32 @@ def leaves(module: nn.Module) -> list[nn.Module]:
     if isinstance(module, nn.Sequential):
         return [leaf for child in module for leaf in leaves(child)]
     return [module]
+
+
+def _check_leaves(layers: list[nn.Module]) -> None:
+    """Refuse a non-fittable leaf that wraps fittable layers (fit would skip them)."""
+    for m in layers:
+        if is_fittable(m):
+            continue
+        inner = next(((p, s) for p, s in m.named_modules() if p and is_fittable(s)), None)
+        if inner is not None:
+            kind = type(m).__name__
+            raise TypeError(
+                f"fit: {kind} is not an nn.Sequential and not fittable, but holds the fittable "
+                f"{type(inner[1]).__name__} at '{inner[0]}'; fit looks only into nn.Sequential "
+                f"(it cannot know the order {kind} uses its layers in): put the layers in an "
+                f"nn.Sequential, or give {kind} reset/partial_fit/finalize"
+            )
+
+
+def _check_chunk(x: Any, s: Any) -> Chunk:
+    """A chunk as it enters fit: not empty, its episode starts matching it."""
+    if isinstance(x, Tensor):
+        check_nonempty("fit", x)
+        s = check_starts("fit", s, x)
+    elif s is not None:
+        raise TypeError(f"fit: episode_starts given for a chunk that is not a tensor: {type(x)}")
+    return x, s
 
 
 def _apply(m: nn.Module, x: Tensor, starts: Tensor | None) -> Chunk:
@@ -43,59 +93,82 @@ def fit(
 ) -> nn.Module:
     """Fit `module` (an nn.Sequential, possibly nested, or a single layer) layer by layer.
 
-    Layer i is fitted on the output of layers < i in training mode (so Noise acts): each
-    layer for which `is_fittable` holds gets ``reset()``, ``partial_fit(chunk, starts)``
-    per chunk and ``finalize()``; the others pass data through. `data` is a tensor
-    (B, T, D) or (T, D), a list of chunks, or a callable returning a fresh iterable of
-    chunks; a chunk is a tensor or a (tensor, episode_starts) pair. In-memory data is
-    propagated once (each chunk is replaced by the current layer's output); a stream is
-    re-run through the fitted prefix for every fittable layer, so memory stays one chunk
-    plus statistics. Runs under no_grad; returns the module in eval mode.
+    Layer i is fitted on the output of layers < i: each layer for which `is_fittable`
+    holds gets ``reset()``, ``partial_fit(chunk, starts)`` per chunk and ``finalize()``; the
+    others pass data through (modes, seeds, failures and containers: see the module
+    docstring). `data` is a tensor (B, T, D) or (T, D), a list of chunks, or a callable
+    returning a fresh iterable of chunks; a chunk is a tensor or a (tensor, episode_starts)
+    pair. In-memory data is propagated once (each chunk is replaced by the current layer's
+    output); a stream is re-run through the fitted prefix for every fittable layer, so
+    memory stays one chunk plus statistics. Returns the module in eval mode.
     ``on_layer(i, layer)`` is called after each fittable layer is fitted (e.g. to count
     layers in a progress bar); ``i`` is the layer's index among the leaves.
     """
     layers = leaves(module)
+    _check_leaves(layers)
     fittable = [i for i, m in enumerate(layers) if is_fittable(m)]
+    stream = is_stream_factory(data)
+    if stream and episode_starts is not None:
+        raise ValueError(
+            "fit: with a stream factory, episode_starts must travel with the chunks "
+            "as (tensor, starts) tuples"
+        )
+    chunks = (
+        [] if stream else [_check_chunk(x, s) for x, s in iter_chunks("fit", data, episode_starts)]
+    )
+    finished: set[int] = set()
+
+    def done(i: int, m: nn.Module) -> None:
+        finished.add(i)
+        if on_layer is not None:
+            on_layer(i, m)
+
     module.train()
-    with torch.no_grad():
-        if is_stream_factory(data):
-            if episode_starts is not None:
-                raise ValueError(
-                    "fit: with a stream factory, episode_starts must travel with the chunks "
-                    "as (tensor, starts) tuples"
-                )
-            _fit_stream(layers, fittable, data, on_layer)
-        else:
-            chunks = list(iter_chunks("fit", data, episode_starts))
-            _fit_in_memory(layers, fittable, chunks, on_layer)
+    for m in layers:
+        if not (is_fittable(m) or isinstance(m, TRAIN_DURING_FIT)):
+            m.eval()
+    for m in module.modules():
+        if isinstance(m, Noise):
+            m.reseed()
+    try:
+        with fitting_mode():
+            if stream:
+                _fit_stream(layers, fittable, data, done)
+            else:
+                _fit_in_memory(layers, fittable, chunks, done)
+    except BaseException:
+        for i in fittable:
+            if i not in finished:
+                layers[i].reset()
+        module.eval()
+        raise
     return module.eval()
 
 
 def _fit_in_memory(
-    layers: list[nn.Module], fittable: list[int], chunks: list[Chunk], on_layer: Any
+    layers: list[nn.Module], fittable: list[int], chunks: list[Chunk], done: Any
 ) -> None:
     last = fittable[-1] if fittable else -1
     for i, m in enumerate(layers[: last + 1]):
         if i in fittable:
             _fit_layer(m, chunks)
-            if on_layer is not None:
-                on_layer(i, m)
+            done(i, m)
         if i < last:
             for j, (x, s) in enumerate(chunks):
                 chunks[j] = _apply(m, x, s)  # drop our reference to the input chunk
 
 
-def _fit_stream(layers: list[nn.Module], fittable: list[int], factory: Any, on_layer: Any) -> None:
+def _fit_stream(layers: list[nn.Module], fittable: list[int], factory: Any, done: Any) -> None:
     for i in fittable:
         m = layers[i]
         _fit_layer(m, _through(layers[:i], iter_chunks("fit", factory)))
-        if on_layer is not None:
-            on_layer(i, m)
+        done(i, m)
 
 
 def _through(prefix: list[nn.Module], chunks: Iterable[Chunk]) -> Iterator[Chunk]:
     """The chunks run through the (fitted) layers of ``prefix``, one at a time."""
     for x, s in chunks:
+        x, s = _check_chunk(x, s)
         for prev in prefix:
             x, s = _apply(prev, x, s)
         yield x, s

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -27,6 +29,20 @@ def is_fittable(module: Any) -> bool:
     return isinstance(module, nn.Module) and all(
         callable(getattr(module, name, None)) for name in FIT_METHODS
     )
+
+
+@contextmanager
+def fitting_mode() -> Iterator[None]:
+    """No autograd and no inference mode: fitted buffers and statistics made here are
+    ordinary tensors (inference tensors have no version counter, cannot be saved for
+    backward and cannot be updated in place outside inference mode)."""
+    with torch.inference_mode(False), torch.no_grad():
+        yield
+
+
+def _version(t: Tensor) -> int:
+    """The in-place version counter of t; -1 for an inference tensor (it has none)."""
+    return -1 if t.is_inference() else t._version
 
 
 class NotFittedError(ValueError, AttributeError):
@@ -60,8 +76,9 @@ class FitLayer(nn.Module):
 
     def __init__(self) -> None:
         super().__init__()
-        for name in self._fitted:
-            self.register_buffer(name, torch.empty(0, dtype=torch.float64))
+        with torch.inference_mode(False):
+            for name in self._fitted:
+                self.register_buffer(name, torch.empty(0, dtype=torch.float64))
         self._stats: FitStats | None = None
 
     # -- state -----------------------------------------------------------------
@@ -76,15 +93,19 @@ class FitLayer(nn.Module):
 
     def reset(self) -> FitLayer:
         """Forget fitted state and accumulated statistics."""
-        for name in self._fitted:
-            old = getattr(self, name)
-            setattr(self, name, torch.empty(0, dtype=old.dtype, device=old.device))
+        with torch.inference_mode(False):
+            for name in self._fitted:
+                old = getattr(self, name)
+                setattr(self, name, torch.empty(0, dtype=old.dtype, device=old.device))
         self._stats = None
         return self
 
     # -- fitting -----------------------------------------------------------------
     def partial_fit(self, chunk: Tensor, episode_starts: Tensor | None = None) -> FitLayer:
-        """Accumulate sufficient statistics of one chunk (..., T, D)."""
+        """Accumulate sufficient statistics of one chunk (..., T, D).
+
+        Fitting works on ordinary tensors even under ``torch.inference_mode()`` (see
+        `fitting_mode`), so a layer fitted there serves forwards with autograd later."""
         name = type(self).__name__
         x = check_data(name, chunk, min_time=self._min_time)
         starts = check_starts(name, episode_starts, x)
@@ -93,7 +114,7 @@ class FitLayer(nn.Module):
                 f"{name}: chunk width changed: expected {self._stats.width} features "
                 f"(dim -1) as in earlier chunks, got {x.shape[-1]}"
             )
-        with torch.no_grad():
+        with fitting_mode():
             x3, s3 = as_sequences(x, starts)
             if self._stats is None:
                 self._stats = self._start_stats(x3)
@@ -106,7 +127,7 @@ class FitLayer(nn.Module):
             raise ValueError(
                 f"{type(self).__name__}: nothing to finalize: no data was given to partial_fit"
             )
-        with torch.no_grad():
+        with fitting_mode():
             self._solve()
         self._stats = None
         return self
@@ -171,6 +192,10 @@ class FitLayer(nn.Module):
             )
         if version < self._version:
             self._upgrade_state_dict(state_dict, prefix, version)
+        with torch.inference_mode(False):
+            for key, t in self._buffers.items():  # e.g. made by a constructor in inference mode
+                if t is not None and t.is_inference():
+                    self._buffers[key] = t.clone()  # an ordinary tensor, loadable in place
         fitted = self.is_fitted
         for buf in self._fitted:
             key = prefix + buf
@@ -185,10 +210,20 @@ class FitLayer(nn.Module):
                     f"{tuple(new.shape)}, this fitted layer expects {tuple(old.shape)}; "
                     "load into a fresh (unfitted) layer or call reset() first"
                 )
-            setattr(self, buf, torch.empty(new.shape, dtype=old.dtype, device=old.device))
+            with torch.inference_mode(False):
+                empty = torch.empty(new.shape, dtype=old.dtype, device=old.device)
+            setattr(self, buf, empty)
         super()._load_from_state_dict(
             state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys, error_msgs
         )
+        empty = [buf for buf in self._fitted if getattr(self, buf).numel() == 0]
+        if empty and len(empty) < len(self._fitted):
+            # a partial state (strict=False with some fitted buffers missing): not fitted
+            self.reset()
+            error_msgs.append(
+                f"{name}: the state_dict under '{prefix}' fits only part of the layer (no "
+                f"{', '.join(repr(prefix + b) for b in empty)}); the layer is left unfitted"
+            )
 
     def extra_repr(self) -> str:
         width = self.in_features
@@ -211,22 +246,22 @@ class ProjectionLayer(FitLayer):
         self.out_features = check_out_features(name, out_features)
         self.clip = bool(clip)
         self.rank_tol = check_fraction(name, "rank_tol", rank_tol)
-        self._projector: tuple[tuple, Projector] | None = None  # see _project
+        self._projector: tuple[tuple, Tensor, Tensor, Projector] | None = None  # _project
 
     def _project(self, x: Tensor) -> Tensor:
         """(x - mean) @ projection in x's dtype, with the cast projection and bias cached
         until the buffers change (a rollout calls this thousands of times per second)."""
         mean, proj = self.mean, self.projection
         cached = self._projector
-        key = (x.dtype, mean._version, proj._version)
-        if (
-            cached is None
-            or cached[0] != key
-            or cached[1].mean_src is not mean
-            or cached[1].src is not proj
-        ):
-            cached = self._projector = (key, Projector(mean, proj, x.dtype))
-        return cached[1](x)
+        key = (x.dtype, _version(mean), _version(proj))
+        if cached is None or cached[0] != key or cached[1] is not mean or cached[2] is not proj:
+            # built outside inference mode, from ordinary tensors, so the cache serves both
+            # inference-mode forwards and forwards with autograd
+            with fitting_mode():
+                plain = [t.clone() if t.is_inference() else t for t in (mean, proj)]
+                projector = Projector(plain[0], plain[1], x.dtype)
+            cached = self._projector = (key, mean, proj, projector)
+        return cached[3](x)
 
     def forward(self, x: Tensor) -> Tensor:
         x = self._check_forward(x)

@@ -47,8 +47,20 @@ def check_data(name: str, x: Any, *, min_time: int = 1, finite: bool = True) -> 
         )
     if x.shape[-1] == 0:
         raise ValueError(f"{name}: expected at least 1 feature (dim -1), got {tuple(x.shape)}")
+    check_nonempty(name, x)
     if finite and not bool(torch.isfinite(x).all()):
         raise ValueError(f"{name}: data contains NaN or inf (shape {tuple(x.shape)})")
+    return x
+
+
+def check_nonempty(name: str, x: Tensor) -> Tensor:
+    """Refuse a tensor with no samples (a leading dim of 0, e.g. an empty batch (0, T, D)):
+    there is nothing to fit, and the solvers would fail obscurely."""
+    if x.numel() == 0:
+        raise ValueError(
+            f"{name}: got an empty batch: shape {tuple(x.shape)} holds no samples "
+            "(a leading dim is 0)"
+        )
     return x
 
 

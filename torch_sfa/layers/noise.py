@@ -61,6 +61,13 @@ class Noise(nn.Module):
         self.generator = generator
         self._generators: dict[str, torch.Generator] = {}
 
+    def reseed(self) -> Noise:
+        """Restart the draws of ``seed`` (the generators are recreated on next use), so the
+        next forward draws what a fresh layer would. No effect with an explicit
+        ``generator`` (the caller owns it) or the global RNG. `torch_sfa.fit` calls it."""
+        self._generators.clear()
+        return self
+
     def _generator(self, device: torch.device) -> torch.Generator | None:
         if self.generator is not None:
             if torch.device(self.generator.device).type != device.type:
