@@ -1,6 +1,13 @@
 """Fit time of the thesis SFA stack vs. this machine's roofline, and forward throughput.
 
     python benchmarks/bench_layers.py [--device cpu|cuda] [--frames 20000] [--size 50]
+        [--parts] [--fit-only] [--repeats N]
+
+``--parts`` adds the per-part breakdown of a second, hand-driven fit: per fittable layer
+the accumulation (X^T X and dX^T dX products, casts and copies), the solve
+(eigh/Cholesky) and the propagation (forward of the layer and those before it), plus the
+layer-1 pieces on their own (one chunk product in float64/float32, eigh and Cholesky of a
+D x D covariance).
 
 The data is a Gaussian blob doing a random walk on a size x size image (float32,
 rendered in torch, in chunks). The roofline is the unavoidable work of the stack's first
@@ -26,7 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a check
 
 import torch  # noqa: E402
 
-from torch_sfa import SFA, fit, sfa_stack  # noqa: E402
+from torch_sfa import SFA, fit, is_fittable, sfa_stack  # noqa: E402
 
 
 def blob_frames(frames: int, size: int, *, seed: int, device: torch.device) -> torch.Tensor:
@@ -82,6 +89,54 @@ def roofline(chunks: list[torch.Tensor], dtype: torch.dtype, rank: int) -> float
     return t_mm + time.perf_counter() - t0
 
 
+def timed(device: torch.device, f) -> float:
+    """Seconds of one call of f()."""
+    sync(device)
+    t0 = time.perf_counter()
+    f()
+    sync(device)
+    return time.perf_counter() - t0
+
+
+def parts(chunks: list[torch.Tensor], model: torch.nn.Sequential) -> list[tuple[str, float]]:
+    """(part, seconds) of a fit driven by hand like torch_sfa.fit's in-memory path."""
+    device = chunks[0].device
+    out: list[tuple[str, float]] = []
+    model.train()
+    data = list(chunks)
+    with torch.no_grad():
+        for i, m in enumerate(model):
+            if is_fittable(m):
+                m.reset()
+                out.append(
+                    (
+                        f"{i} {type(m).__name__} accumulate",
+                        timed(device, lambda m=m: [m.partial_fit(c) for c in data]),
+                    )
+                )
+                out.append((f"{i} {type(m).__name__} solve", timed(device, m.finalize)))
+            if i < len(model) - 1:
+
+                def step(m=m):
+                    data[:] = [m(c) for c in data]
+
+                out.append((f"{i} {type(m).__name__} forward", timed(device, step)))
+    d = chunks[0].shape[1]
+    c32 = chunks[0]
+    c64 = c32.double()
+    cov = c64.T @ c64 / c64.shape[0] + torch.eye(d, dtype=torch.float64, device=device)
+    out.append(
+        (f"piece: X^T X float64 chunk {tuple(c32.shape)}", timed(device, lambda: c64.T @ c64))
+    )
+    out.append(
+        (f"piece: X^T X float32 chunk {tuple(c32.shape)}", timed(device, lambda: c32.T @ c32))
+    )
+    out.append(("piece: cast chunk to float64", timed(device, lambda: c32.double())))
+    out.append((f"piece: eigh {d} x {d}", timed(device, lambda: torch.linalg.eigh(cov))))
+    out.append((f"piece: cholesky {d} x {d}", timed(device, lambda: torch.linalg.cholesky(cov))))
+    return out
+
+
 def forward_throughput(device: torch.device, reps: int) -> float:
     """Median frames/s of a 4096 x 100 batch through a stack fitted on 10x10 frames."""
     data = blob_frames(5000, 10, seed=1, device=device)
@@ -110,6 +165,9 @@ def main() -> None:
     p.add_argument("--reps", type=int, default=20)
     p.add_argument("--stream", action="store_true", help="also time fitting from a stream")
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    p.add_argument("--parts", action="store_true", help="print the per-part breakdown")
+    p.add_argument("--fit-only", action="store_true", help="only the fit (and --parts)")
+    p.add_argument("--repeats", type=int, default=1, help="fits to time (median printed)")
     args = p.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -129,22 +187,33 @@ def main() -> None:
         torch.cuda.reset_peak_memory_stats(device)
 
     rss_data = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    model = stack(0, mm_dtype).to(device)
-    rank = d  # Noise fills constant pixels; the fitted rank is printed below
-    t_roof_before = roofline(chunks, mm_dtype, rank)
-    sync(device)
-    t0 = time.perf_counter()
-    fit(model, chunks)
-    sync(device)
-    t_fit = time.perf_counter() - t0
-    rank = d - int(model[1].rank_deficit)
-    t_roof = 0.5 * (t_roof_before + roofline(chunks, mm_dtype, rank))  # before/after: load drifts
-    print(f"fit seconds:       {t_fit:.2f}")
+    if not args.fit_only:
+        t_roof_before = roofline(chunks, mm_dtype, d)  # Noise fills constant pixels
+    fits = []
+    for _ in range(args.repeats):
+        model = stack(0, mm_dtype).to(device)
+        fits.append(timed(device, lambda model=model: fit(model, chunks)))
+    t_fit = statistics.median(fits)
     print(
-        f"roofline seconds:  {t_roof:.2f}  (mean of a run before and after the fit; layer 1: "
-        f"2 products x {len(chunks)} chunks + eigh {d} + eigh {rank})"
+        f"fit seconds:       {t_fit:.2f}  (median of {len(fits)}: "
+        f"{', '.join(f'{t:.2f}' for t in fits)})"
     )
-    print(f"fit / roofline:    {t_fit / t_roof:.2f}  (target <= 1.5)")
+    if not args.fit_only:
+        rank = d - int(model[1].rank_deficit)
+        t_roof = 0.5 * (t_roof_before + roofline(chunks, mm_dtype, rank))  # load drifts
+        print(
+            f"roofline seconds:  {t_roof:.2f}  (mean of a run before and after the fit; "
+            f"layer 1: 2 products x {len(chunks)} chunks + eigh {d} + eigh {rank})"
+        )
+        print(f"fit / roofline:    {t_fit / t_roof:.2f}  (target <= 1.5)")
+    if args.parts:
+        rows = parts(chunks, stack(0, mm_dtype).to(device))
+        total = sum(t for name, t in rows if not name.startswith("piece"))
+        print(f"parts (hand-driven fit, total {total:.2f} s):")
+        for name, t in rows:
+            print(f"  {name:<48} {t:7.3f} s")
+    if args.fit_only:
+        return
     if args.stream:
         model = stack(0, mm_dtype).to(device)
         t0 = time.perf_counter()

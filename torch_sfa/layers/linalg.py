@@ -99,17 +99,41 @@ def sphering(cov: Tensor, rank_tol: float, name: str) -> tuple[Tensor, int]:
     """(W, deficit): a (D, r) matrix with W^T cov W = I over the kept directions, and the
     number D - r of dropped ones.
 
-    Computed in the standardized basis: cov = S^-1 R S^-1 with S = diag(1/std), R = V L V^T,
-    W = S V L^-1/2 over the eigenvalues of R above rank_tol * largest. The rank decision
-    and the conditioning of the eigenproblem are therefore independent of each column's
-    scale; constant columns get exact zero rows."""
+    Computed in the standardized basis cov = S^-1 R S^-1 (S = diag(1/std) over the
+    non-constant columns; constant columns get exact zero rows), so the rank decision and
+    the conditioning are independent of each column's scale. When R is provably of full
+    rank under ``rank_tol`` (`_full_rank_cholesky`), W = S L^-T from its Cholesky factor
+    (~10x cheaper than an eigendecomposition); otherwise W = S V L^-1/2 over the
+    eigenvalues of R above ``rank_tol`` * largest."""
     live, scale, corr = _correlation(cov, name)
-    evals, evecs = torch.linalg.eigh(corr)
-    keep = _kept(evals, rank_tol)
-    sub = evecs[:, keep] * evals[keep].rsqrt() * scale[:, None]
+    linv = _full_rank_cholesky(corr, rank_tol)
+    if linv is not None:
+        sub = linv.T * scale[:, None]
+    else:
+        evals, evecs = torch.linalg.eigh(corr)
+        keep = _kept(evals, rank_tol)
+        sub = evecs[:, keep] * evals[keep].rsqrt() * scale[:, None]
     white = cov.new_zeros(cov.shape[0], sub.shape[1])
     white[live] = sub
     return white, int(cov.shape[0] - sub.shape[1])
+
+
+def _full_rank_cholesky(corr: Tensor, rank_tol: float) -> Tensor | None:
+    """L^-1 for corr = L L^T when every eigenvalue of corr is provably above rank_tol times
+    the largest, else None (the eigh path then decides the rank).
+
+    The proof is cheap: lambda_min >= 1 / trace(corr^-1) = 1 / ||L^-1||_F^2 and
+    lambda_max <= ||corr||_F, so the test never keeps a direction the eigenvalue rule
+    would drop (it may send a barely full-rank matrix to the eigh path)."""
+    chol, info = torch.linalg.cholesky_ex(corr)
+    if int(info) != 0:
+        return None
+    eye = torch.eye(corr.shape[0], dtype=corr.dtype, device=corr.device)
+    linv = torch.linalg.solve_triangular(chol, eye, upper=False)
+    lower = 1.0 / float(linv.square().sum())
+    if not lower > rank_tol * float(torch.linalg.matrix_norm(corr)):
+        return None
+    return linv
 
 
 def output_count(
