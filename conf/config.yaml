@@ -40,7 +40,7 @@ rl:
                            # must be a multiple of popsize x episodes_per_sample
   bias: true               # LinearPolicy bias term
   max_steps: null          # rollout step cap; null = the task's max_steps
-  checkpoint_every: 5      # generations between checkpoints (also written at the end / on Ctrl-C)
+  checkpoint_every: 5      # generations between checkpoints (also at the end, on Ctrl-C and SIGTERM)
   stop_after_episodes: null  # simulate an interruption: checkpoint and stop after this many
 
 logging:
