@@ -28,7 +28,7 @@ from tqdm.auto import tqdm
 
 from torch_sfa.experiment.features import PolicyFeatures
 from torch_sfa.experiment.schema import RlConfig
-from torch_sfa.seeding import derive_seed
+from torch_sfa.seeding import derive_seed, seeded_generator
 
 
 @dataclass
@@ -150,9 +150,8 @@ class RlPhase:
 
         g = self.history.generation
         if self.features.noise_std > 0:
-            gen = torch.Generator(device=self.device)
-            gen.manual_seed(derive_seed(self.seed, "rl-noise", g))
-            self.features.generator = gen
+            noise_seed = derive_seed(self.seed, "rl-noise", g)
+            self.features.generator = seeded_generator(noise_seed, self.device)
         samples = self.optimizer.ask(popsize=self.popsize)
         # each sample's episodes sit next to each other: (R, P * E, n)
         played = samples.repeat_interleave(self.episodes_per_sample, dim=-2)
