@@ -1,0 +1,90 @@
+"""The fast fit (Cholesky whitening, float32 products) against a float64 reference fit."""
+
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+import torch_sfa.layers.linalg as linalg
+from torch_sfa import SFA, fit, sfa_stack
+from torch_sfa.envs import Pong
+from torch_sfa.envs.collect import collect
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+from bench_layers import blob_frames  # noqa: E402
+
+from .conftest import random_walk  # noqa: E402
+
+
+def _stack(matmul_dtype: torch.dtype) -> torch.nn.Sequential:
+    model = sfa_stack(seed=0)
+    for m in model:
+        if isinstance(m, SFA):
+            m.matmul_dtype = matmul_dtype
+    return model
+
+
+def _reference(x, monkeypatch) -> torch.Tensor:
+    """The slow path: float64 products and eigh whitening in every SFA."""
+    with monkeypatch.context() as mp:
+        mp.setattr(linalg, "_full_rank_cholesky", lambda corr, tol: None)
+        return fit(_stack(torch.float64), x)(x)
+
+
+def _abs_corr(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    a, b = a.reshape(-1, a.shape[-1]).double(), b.reshape(-1, b.shape[-1]).double()
+    a = (a - a.mean(0)) / a.std(0, correction=0)
+    b = (b - b.mean(0)) / b.std(0, correction=0)
+    return (a * b).mean(0).abs()
+
+
+def _check(x, monkeypatch, min_corr=0.9999) -> None:
+    ref = _reference(x, monkeypatch)
+    for dtype in (torch.float64, torch.float32):
+        y = fit(_stack(dtype), x)(x)
+        corr = _abs_corr(y, ref)
+        assert float(corr.min()) >= min_corr, (dtype, corr.min(), corr.argmin())
+
+
+def pong_frames(size: int, frames: int) -> torch.Tensor:
+    envs = 8
+    return collect(Pong(envs, size, seed=0), frames // envs, seed=1).frames
+
+
+def test_cholesky_and_eigh_whitening_agree():
+    x = random_walk(2000, 12, seed=2)
+    fast = SFA().fit(x)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(linalg, "_full_rank_cholesky", lambda corr, tol: None)
+        slow = SFA().fit(x)
+    torch.testing.assert_close(fast.delta, slow.delta, rtol=1e-9, atol=1e-12)
+    torch.testing.assert_close(fast.projection, slow.projection, rtol=1e-7, atol=1e-9)
+
+
+def test_near_singular_input_takes_the_eigh_path(monkeypatch):
+    x = random_walk(2000, 6, seed=3)
+    x = torch.cat([x, x[:, :1] + 1e-9 * random_walk(2000, 1, seed=4)], -1)
+    calls = []
+    orig = linalg._full_rank_cholesky
+    monkeypatch.setattr(linalg, "_full_rank_cholesky", lambda c, t: calls.append(orig(c, t)))
+    assert int(SFA().fit(x).rank_deficit) == 1  # the 1e-9 direction is below 1e-10 * largest
+    assert calls == [None]
+
+
+def test_fast_fit_matches_reference_on_blob_frames(monkeypatch):
+    _check(blob_frames(6000, 10, seed=0, device=torch.device("cpu")), monkeypatch)
+
+
+def test_fast_fit_matches_reference_on_pong_10x10(monkeypatch):
+    _check(pong_frames(10, 8000), monkeypatch)
+
+
+@pytest.mark.slow
+def test_fast_fit_matches_reference_on_benchmark_data(monkeypatch):
+    _check(blob_frames(20000, 50, seed=0, device=torch.device("cpu")), monkeypatch)
+
+
+@pytest.mark.slow
+def test_fast_fit_matches_reference_on_pong_50x50(monkeypatch):
+    _check(pong_frames(50, 20000), monkeypatch)
