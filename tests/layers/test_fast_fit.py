@@ -88,3 +88,12 @@ def test_fast_fit_matches_reference_on_benchmark_data(monkeypatch):
 @pytest.mark.slow
 def test_fast_fit_matches_reference_on_pong_50x50(monkeypatch):
     _check(pong_frames(50, 20000), monkeypatch)
+
+
+@pytest.mark.parametrize("d", [5, 700])
+def test_add_gram_upper_strips_equal_the_full_product(d):
+    x = torch.randn(50, d, dtype=torch.float64, generator=torch.Generator().manual_seed(d))
+    acc = torch.zeros(d, d, dtype=torch.float64)
+    linalg.add_gram(acc, x)
+    linalg.add_gram(acc, x)
+    torch.testing.assert_close(linalg.symmetric(acc), 2 * x.T @ x, rtol=1e-12, atol=1e-12)

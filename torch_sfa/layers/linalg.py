@@ -44,16 +44,39 @@ class Moments:
         return x2 - shift
 
     def add(self, xs: Tensor) -> None:
-        """Add already shifted samples xs (M, D)."""
+        """Add already shifted samples xs (M, D) (the scatter's upper triangle, see `gram`)."""
         self.n += xs.shape[0]
         self.sum += xs.sum(0, dtype=torch.float64)
-        self.scatter += (xs.T @ xs).to(torch.float64)
+        add_gram(self.scatter, xs)
 
     def mean_cov(self) -> tuple[Tensor, Tensor]:
         """(mean, covariance with ddof=0), float64."""
         m = self.sum / self.n
-        cov = self.scatter / self.n - torch.outer(m, m)
+        cov = symmetric(self.scatter) / self.n - torch.outer(m, m)
         return self.shift + m, (cov + cov.T) * 0.5
+
+
+#: column strips of `add_gram`: wide enough for full-speed matrix products
+_STRIP = 256
+
+
+def add_gram(acc: Tensor, x: Tensor) -> None:
+    """acc (D, D) float64 += the upper triangle (with the diagonal) of x^T x, x (M, D).
+
+    Computed as strips x[:, i:i+s]^T x[:, i:], i.e. about half the flops of x.T @ x for a
+    wide x; the strict lower triangle of acc is left as it was. `symmetric` completes it.
+    """
+    d = x.shape[1]
+    if d <= 2 * _STRIP:
+        acc += (x.T @ x).to(acc.dtype)
+        return
+    for i in range(0, d, _STRIP):
+        acc[i : i + _STRIP, i:] += (x[:, i : i + _STRIP].T @ x[:, i:]).to(acc.dtype)
+
+
+def symmetric(upper: Tensor) -> Tensor:
+    """The symmetric matrix whose upper triangle (with the diagonal) is upper's."""
+    return torch.triu(upper) + torch.triu(upper, 1).T
 
 
 def _correlation(cov: Tensor, name: str) -> tuple[Tensor, Tensor, Tensor]:

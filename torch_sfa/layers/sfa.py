@@ -10,7 +10,7 @@ from torch import Tensor
 from .arguments import check_choice
 from .base import FitStats, ProjectionLayer
 from .data import SUPPORTED_DTYPES
-from .linalg import Moments, fix_signs, output_count, sphering
+from .linalg import Moments, add_gram, fix_signs, output_count, sphering, symmetric
 
 #: time steps are processed in blocks of about this many elements (float64 copies)
 _BLOCK_ELEMENTS = 1 << 23
@@ -21,7 +21,7 @@ class SFAStats(FitStats):
     """SFA's fit-time sums: moments of the samples, scatter of their forward differences."""
 
     moments: Moments
-    dscatter: Tensor  # (D, D) float64 sum of dx dx^T over the kept differences
+    dscatter: Tensor  # (D, D) float64 sum of dx dx^T over the kept differences (upper triangle)
     nd: int = 0  # number of kept differences
 
 
@@ -99,7 +99,7 @@ class SFA(ProjectionLayer):
         else:
             dx = dx.reshape(-1, d)
         st.nd += dx.shape[0]
-        st.dscatter += (dx.T @ dx).to(torch.float64)
+        add_gram(st.dscatter, dx)
 
     def _solve(self) -> None:
         st = self._stats
@@ -113,7 +113,7 @@ class SFA(ProjectionLayer):
         white, deficit = sphering(cov, self.rank_tol, name)
         rank = white.shape[1]
         k = output_count(name, self.out_features, rank, deficit, cov.shape[0], self.clip)
-        dcov = white.T @ (st.dscatter / st.nd) @ white
+        dcov = white.T @ (symmetric(st.dscatter) / st.nd) @ white
         dvals, dvecs = torch.linalg.eigh((dcov + dcov.T) * 0.5)
         self.mean = mean
         self.projection = fix_signs(white @ dvecs[:, :k])
