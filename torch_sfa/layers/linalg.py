@@ -1,6 +1,6 @@
 """Float64 statistics and linear algebra shared by the projection layers.
 
-`Moments` accumulates count, sum and scatter; `sphering` (SFA), `whitener` (PCA),
+`Moments` accumulates count, sum and scatter; `Sphere` (SFA), `whitener` (PCA),
 `output_count` and `fix_signs` turn a covariance into kept directions with a deterministic
 sign, deciding the rank on the correlation matrix (independent of the columns' units);
 `Projector` applies a fitted ``(x - mean) @ projection`` fast in the input's dtype.
@@ -104,7 +104,7 @@ def whitener(cov: Tensor, rank_tol: float, name: str) -> tuple[Tensor, Tensor, i
     The rank is decided on the correlation matrix, so rescaling one input column (changing
     its units) never changes it; the kept directions are the leading eigenvectors of cov
     itself (principal axes in the input's units), less any whose eigenvalue rounds to <= 0
-    (variances more than ~1e12 apart: use SFA's `sphering` there). Constant columns get
+    (variances more than ~1e12 apart: use SFA's `Sphere` there). Constant columns get
     exact zero rows."""
     live, _, corr = _correlation(cov, name)
     rank = int(_kept(torch.linalg.eigvalsh(corr), rank_tol).sum())
@@ -118,31 +118,66 @@ def whitener(cov: Tensor, rank_tol: float, name: str) -> tuple[Tensor, Tensor, i
     return vecs, vals, int(cov.shape[0] - vals.numel())
 
 
-def sphering(cov: Tensor, rank_tol: float, name: str) -> tuple[Tensor, int]:
-    """(W, deficit): a (D, r) matrix with W^T cov W = I over the kept directions, and the
-    number D - r of dropped ones.
+@dataclass
+class Sphere:
+    """A whitening W (D, r) of a covariance, W^T cov W = I over its kept directions, built
+    in the standardized basis cov = S^-1 R S^-1 (S = diag(1/std) over the ``live``,
+    non-constant columns; constant columns get exact zero rows of W), so the rank decision
+    and the conditioning are independent of each column's scale.
 
-    Computed in the standardized basis cov = S^-1 R S^-1 (S = diag(1/std) over the
-    non-constant columns; constant columns get exact zero rows), so the rank decision and
-    the conditioning are independent of each column's scale. When R is provably of full
-    rank under ``rank_tol`` (`_full_rank_cholesky`), W = S L^-T from its Cholesky factor
-    (~10x cheaper than an eigendecomposition); otherwise W = S V L^-1/2 over the
-    eigenvalues of R above ``rank_tol`` * largest."""
-    live, scale, corr = _correlation(cov, name)
-    linv = _full_rank_cholesky(corr, rank_tol)
-    if linv is not None:
-        sub = linv.T * scale[:, None]
-    else:
+    When R is provably of full rank under ``rank_tol`` (`_full_rank_cholesky`), W = S L^-T
+    from R = L L^T and W is applied by triangular solves (~10x cheaper than an
+    eigendecomposition); otherwise W = S V Lambda^-1/2 over the eigenvalues of R above
+    ``rank_tol`` * largest (``basis`` = V Lambda^-1/2).
+    """
+
+    width: int  # D
+    live: Tensor  # (D',) indices of the non-constant columns
+    scale: Tensor  # (D',) 1/std of those columns
+    chol: Tensor | None  # (D', D') lower Cholesky factor of R (full-rank path)
+    basis: Tensor | None  # (D', r) V Lambda^-1/2 (eigh path)
+
+    @classmethod
+    def of(cls, cov: Tensor, rank_tol: float, name: str) -> Sphere:
+        live, scale, corr = _correlation(cov, name)
+        chol = _full_rank_cholesky(corr, rank_tol)
+        if chol is not None:
+            return cls(cov.shape[0], live, scale, chol, None)
         evals, evecs = torch.linalg.eigh(corr)
         keep = _kept(evals, rank_tol)
-        sub = evecs[:, keep] * evals[keep].rsqrt() * scale[:, None]
-    white = cov.new_zeros(cov.shape[0], sub.shape[1])
-    white[live] = sub
-    return white, int(cov.shape[0] - sub.shape[1])
+        return cls(cov.shape[0], live, scale, None, evecs[:, keep] * evals[keep].rsqrt())
+
+    @property
+    def rank(self) -> int:
+        return int((self.chol if self.chol is not None else self.basis).shape[1])
+
+    @property
+    def deficit(self) -> int:
+        return self.width - self.rank
+
+    def reduce(self, a: Tensor) -> Tensor:
+        """W^T a W (r, r) for a symmetric (D, D) a."""
+        a_s = a[self.live][:, self.live] * self.scale[:, None] * self.scale
+        if self.chol is not None:
+            x = torch.linalg.solve_triangular(self.chol, a_s, upper=False)  # L^-1 a_s
+            m = torch.linalg.solve_triangular(self.chol, x.T, upper=False)  # L^-1 a_s L^-T
+        else:
+            m = self.basis.T @ a_s @ self.basis
+        return (m + m.T) * 0.5
+
+    def expand(self, v: Tensor) -> Tensor:
+        """W v (D, k) for v (r, k)."""
+        if self.chol is not None:
+            sub = torch.linalg.solve_triangular(self.chol.T, v, upper=True)  # L^-T v
+        else:
+            sub = self.basis @ v
+        out = v.new_zeros(self.width, v.shape[1])
+        out[self.live] = sub * self.scale[:, None]
+        return out
 
 
 def _full_rank_cholesky(corr: Tensor, rank_tol: float) -> Tensor | None:
-    """L^-1 for corr = L L^T when every eigenvalue of corr is provably above rank_tol times
+    """L for corr = L L^T when every eigenvalue of corr is provably above rank_tol times
     the largest, else None (the eigh path then decides the rank).
 
     The proof is cheap: lambda_min >= 1 / trace(corr^-1) = 1 / ||L^-1||_F^2 and
@@ -156,7 +191,7 @@ def _full_rank_cholesky(corr: Tensor, rank_tol: float) -> Tensor | None:
     lower = 1.0 / float(linv.square().sum())
     if not lower > rank_tol * float(torch.linalg.matrix_norm(corr)):
         return None
-    return linv
+    return chol
 
 
 def output_count(

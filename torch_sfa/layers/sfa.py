@@ -10,7 +10,7 @@ from torch import Tensor
 from .arguments import check_choice
 from .base import FitStats, ProjectionLayer
 from .data import SUPPORTED_DTYPES
-from .linalg import Moments, add_gram, fix_signs, output_count, sphering, symmetric
+from .linalg import Moments, Sphere, add_gram, fix_signs, output_count, symmetric
 
 #: time steps are processed in blocks of about this many elements (float64 copies)
 _BLOCK_ELEMENTS = 1 << 23
@@ -35,7 +35,7 @@ class SFA(ProjectionLayer):
     ``x[t] - x[t-1]``).
 
     The solve whitens the covariance (ddof=0, i.e. the temporal average <.> of the
-    thesis) in the standardized basis (`sphering`): constant columns are left out (their
+    thesis) in the standardized basis (`Sphere`): constant columns are left out (their
     coefficients are exact zeros) and directions whose eigenvalue of the correlation matrix
     is <= ``rank_tol`` * its largest are dropped, so the rank does not depend on the units
     of any input column (the count is ``rank_deficit``). It then takes the eigenvectors
@@ -110,12 +110,11 @@ class SFA(ProjectionLayer):
                 "or a sequence boundary"
             )
         mean, cov = st.moments.mean_cov()
-        white, deficit = sphering(cov, self.rank_tol, name)
-        rank = white.shape[1]
-        k = output_count(name, self.out_features, rank, deficit, cov.shape[0], self.clip)
-        dcov = white.T @ (symmetric(st.dscatter) / st.nd) @ white
-        dvals, dvecs = torch.linalg.eigh((dcov + dcov.T) * 0.5)
+        sphere = Sphere.of(cov, self.rank_tol, name)
+        deficit = sphere.deficit
+        k = output_count(name, self.out_features, sphere.rank, deficit, cov.shape[0], self.clip)
+        dvals, dvecs = torch.linalg.eigh(sphere.reduce(symmetric(st.dscatter) / st.nd))
         self.mean = mean
-        self.projection = fix_signs(white @ dvecs[:, :k])
+        self.projection = fix_signs(sphere.expand(dvecs[:, :k]))
         self.delta = dvals[:k].clamp_min(0)
         self.rank_deficit = torch.tensor(deficit, device=mean.device)
