@@ -4,7 +4,7 @@ final observation of the episodes that ended (issue 12)."""
 import pytest
 import torch
 
-from torch_sfa.envs import CARTPOLE, PONG, CartPole, Pong
+from torch_sfa.envs import CARTPOLE, PONG, CartPole, Pong, collect
 
 MAKERS = {"pong": lambda **k: Pong(16, 20, **k), "cartpole": lambda **k: CartPole(16, 30, 8, **k)}
 
@@ -77,3 +77,20 @@ def test_final_obs_is_the_last_observation_of_the_ended_episode(task, time_frame
         if time_frame:  # the returned obs starts the next episode: its two frames agree
             assert torch.equal(obs[done, 0], obs[done, 1])
     assert ended > 0 and quiet > 0
+
+
+@pytest.mark.parametrize("masked", [False, True])
+def test_final_obs_off_gives_the_same_steps_without_the_entries(masked):
+    on, off = (
+        Pong(16, 10, seed=5, max_steps=20),
+        Pong(16, 10, seed=5, max_steps=20, final_obs=False),
+    )
+    on.reset(), off.reset()
+    active = torch.arange(16) % 3 != 0 if masked else None
+    for a in _actions(60, 16):
+        *a_out, a_info = on.step(a, active=active)
+        *b_out, b_info = off.step(a, active=active)
+        assert all(torch.equal(x, y) for x, y in zip(a_out, b_out, strict=True))
+        assert b_info.keys() == {"episode_starts"}
+    collect(on, 30, seed=0)  # collect skips the entries while it runs, then restores the flag
+    assert on.final_obs and not off.final_obs

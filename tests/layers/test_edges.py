@@ -245,3 +245,13 @@ def test_partial_state_dict_leaves_the_layer_unfitted():
     same = SFA(3).fit(X)  # a fitted layer may take a new mean alone
     same.load_state_dict({"mean": fitted.mean * 0}, strict=False)
     assert same.is_fitted
+
+
+def test_buffers_assigned_from_inference_tensors_still_serve_autograd():
+    layer = SFA(3).fit(X)
+    with torch.inference_mode():
+        mean, proj = layer.mean.clone(), layer.projection.clone()
+    layer.mean, layer.projection = mean, proj  # inference tensors: no version counter
+    expected = SFA(3).fit(X)(X)
+    torch.testing.assert_close(layer(X), expected)
+    _grad_forward(layer, X)

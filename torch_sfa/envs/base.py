@@ -17,7 +17,7 @@ from torch import Tensor
 from torch_sfa.seeding import seeded_generator
 
 from .checks import HALF_DTYPES, check_action, check_active, check_dtype, check_int
-from .dynamics import Dynamics, put_state, take_state, where_state
+from .dynamics import Dynamics, batch_size, cat_state, put_state, take_state, where_state
 
 
 class VectorEnv:
@@ -33,7 +33,10 @@ class VectorEnv:
     observation the ended episode's last step produced (Gymnasium 1.x's same-step autoreset
     name; rows where ``episode_starts`` is False repeat ``obs``), ``"_final_obs"`` (the
     ``episode_starts`` mask, Gymnasium's spelling) and ``"final_driving_force"`` ``(B, F)``
-    likewise; on other steps these keys are absent (nothing is rendered or copied).
+    likewise; on other steps these keys are absent (nothing is rendered or copied). The
+    final frames are drawn in the same render call as the new ones, but the entries still
+    cost a few small copies per step where an episode ended; ``final_obs=False`` skips them
+    (``collect``, which never reads them, switches them off while it runs).
 
     ``dtype`` is the observations' dtype. float16 and bfloat16 envs simulate and render
     in float32 (``compute_dtype``) and cast each frame: half precision would wreck the
@@ -58,6 +61,7 @@ class VectorEnv:
         seed: int | None = None,
         dtype: torch.dtype = torch.float32,
         reuse_buffers: bool = False,
+        final_obs: bool = True,
     ) -> None:
         if not isinstance(dynamics, Dynamics):
             raise TypeError(f"VectorEnv: dynamics must be a Dynamics, got {type(dynamics)}")
@@ -70,6 +74,7 @@ class VectorEnv:
         self.device = torch.device(device) if device is not None else torch.device("cpu")
         self.generator = seeded_generator(seed, self.device)
         self.reuse_buffers = bool(reuse_buffers)
+        self.final_obs = bool(final_obs)
         self._buffers: list[Tensor] = []
         self._next_buffer = 0
         self._state: Any = None
@@ -81,7 +86,7 @@ class VectorEnv:
         cls, dynamics: Dynamics, num_envs: int, params: Any = None, **kwargs: Any
     ) -> VectorEnv:
         """A ``VectorEnv`` from keywords: its own options (``time_frame``, ``device``, ``seed``,
-        ``dtype``, ``reuse_buffers``) by name, every other keyword a params field
+        ``dtype``, ``reuse_buffers``, ``final_obs``) by name, every other keyword a params field
         (``image_size=20``), which ``params=`` excludes (``Dynamics.make_params``)."""
         options = {k: kwargs.pop(k) for k in ENV_OPTIONS if k in kwargs}
         return cls(dynamics, dynamics.make_params(params, **kwargs), num_envs, **options)
@@ -158,12 +163,20 @@ class VectorEnv:
         done = terminated | truncated
         any_done = bool(done.any())
         ended = None
-        if any_done:
-            idx = done.nonzero().squeeze(1)
-            ended = (idx, take_state(state, idx), self._frame[idx])
+        if any_done and not self.final_obs:
             state = where_state(done, self._fresh(self.num_envs), state)
+            frame = self._draw(state)
+        elif any_done:
+            idx = done.nonzero().squeeze(1)
+            last = take_state(state, idx)  # the ended episodes' final state, before the reset
+            state = where_state(done, self._fresh(self.num_envs), state)
+            frame, last_frame = self._render_with(state, last)
+            if self.reuse_buffers:
+                frame = self._next_buffer_view().copy_(frame)
+            ended = (idx, last, last_frame, self._frame[idx])
+        else:
+            frame = self._draw(state)
         self._state = state
-        frame = self._draw(state)
         if self.time_frame:
             self._prev = (
                 torch.where(done[:, None, None], frame, self._frame) if any_done else self._frame
@@ -187,12 +200,17 @@ class VectorEnv:
         sub, r, te, tr = self.dynamics.step(take_state(self._state, idx), action[idx], self.params)
         done = te | tr
         ended = None
-        if bool(done.any()):
+        if self.final_obs and bool(done.any()):
             rows = done.nonzero().squeeze(1)
-            ended = (idx[rows], take_state(sub, rows), self._frame[idx[rows]])
+            last = take_state(sub, rows)
             sub = where_state(done, self._fresh(idx.numel()), sub)
+            frame_sub, last_frame = self._render_with(sub, last)
+            ended = (idx[rows], last, last_frame, self._frame[idx[rows]])
+        else:
+            if bool(done.any()):
+                sub = where_state(done, self._fresh(idx.numel()), sub)
+            frame_sub = self.dynamics.render(sub, self.params).to(self.dtype)
         self._state = put_state(self._state, idx, sub)
-        frame_sub = self.dynamics.render(sub, self.params).to(self.dtype)
         if self.time_frame:
             prev = self._prev.clone()
             prev[idx] = torch.where(done[:, None, None], frame_sub, self._frame[idx])
@@ -210,13 +228,20 @@ class VectorEnv:
             info.update(self._finals(obs, starts, *ended))
         return obs, reward, terminated, truncated, info
 
+    def _render_with(self, state: Any, last: Any) -> tuple[Tensor, Tensor]:
+        """Frames of ``state`` and of the ended episodes' ``last`` states, in ``dtype``, drawn
+        in one render call (the final frames then cost a few rows, not a second render)."""
+        frames = self.dynamics.render(cat_state(state, last), self.params).to(self.dtype)
+        n = frames.shape[0] - batch_size(last)
+        return frames[:n], frames[n:]
+
     def _finals(
-        self, obs: Tensor, done: Tensor, idx: Tensor, ended: Any, prev: Tensor
+        self, obs: Tensor, done: Tensor, idx: Tensor, ended: Any, frame: Tensor, prev: Tensor
     ) -> dict[str, Tensor]:
         """The ``info`` entries of a step where the episodes in rows ``idx`` ended: their last
-        observation (``ended``: their state before the reset; ``prev``: their frame before
-        the step) and driving force; the other rows repeat ``obs`` and the driving force."""
-        frame = self.dynamics.render(ended, self.params).to(self.dtype)
+        observation (``ended``: their state before the reset, ``frame`` its frame; ``prev``:
+        their frame before the step) and driving force; the other rows repeat ``obs`` and
+        the driving force."""
         final_obs = obs.clone()
         final_obs[idx] = torch.stack((frame, prev), dim=1) if self.time_frame else frame
         force = self.dynamics.driving_force(self._state).clone()
@@ -230,15 +255,20 @@ class VectorEnv:
     def _draw(self, state: Any) -> Tensor:
         if not self.reuse_buffers:
             return self.dynamics.render(state, self.params).to(self.dtype)
+        buf = self._next_buffer_view()
+        if self.compute_dtype != self.dtype:
+            return buf.copy_(self.dynamics.render(state, self.params))
+        return self.dynamics.render(state, self.params, out=buf)
+
+    def _next_buffer_view(self) -> Tensor:
+        """The next ``(B, H, W)`` buffer of the ring (``reuse_buffers``)."""
         if not self._buffers:
             shape = (self.num_envs, *self.frame_shape)
             opts = {"device": self.device, "dtype": self.dtype}
             self._buffers = [torch.empty(shape, **opts) for _ in range(3)]
         buf = self._buffers[self._next_buffer]
         self._next_buffer = (self._next_buffer + 1) % len(self._buffers)
-        if self.compute_dtype != self.dtype:
-            return buf.copy_(self.dynamics.render(state, self.params))
-        return self.dynamics.render(state, self.params, out=buf)
+        return buf
 
     def _obs(self) -> Tensor:
         if self.time_frame:

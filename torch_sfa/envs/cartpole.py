@@ -197,8 +197,8 @@ def CartPole(
     ``CartPole(num_envs, width, height, **more CartPoleParams fields, **options)`` or
     ``CartPole(num_envs, params=CartPoleParams(...), **options)``, where ``options`` are
     the ``VectorEnv`` keywords (``time_frame``, ``device``, ``seed``, ``dtype``,
-    ``reuse_buffers``). Unset fields take the ``CartPoleParams`` defaults; a field given
-    next to ``params`` is an error. (A function named like the class it used to be.)
+    ``reuse_buffers``, ``final_obs``). Unset fields take the ``CartPoleParams`` defaults;
+    a field given next to ``params`` is an error. (A function named like the class it used to be.)
     Action: ``(B,)`` floats, force ``max_force * clamp(a, -1, 1)`` newtons (positive
     pushes to +x).
     """

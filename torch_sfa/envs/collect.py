@@ -116,12 +116,16 @@ def collect(
     rewards = torch.empty(b, steps, device=dev, dtype=env.dtype)
     starts = torch.empty(b, steps, device=dev, dtype=torch.bool)
     obs, info = env.reset(seed=seed)
-    for t in range(steps):
-        frames[:, t] = obs.reshape(b, d)
-        force[:, t] = env.driving_force
-        starts[:, t] = info["episode_starts"]
-        action = torch.as_tensor(policy(obs, env), device=dev, dtype=env.dtype)
-        obs, reward, _, _, info = env.step(action)
-        actions[:, t] = action
-        rewards[:, t] = reward
+    final_obs, env.final_obs = env.final_obs, False  # not read here: skip its copies
+    try:
+        for t in range(steps):
+            frames[:, t] = obs.reshape(b, d)
+            force[:, t] = env.driving_force
+            starts[:, t] = info["episode_starts"]
+            action = torch.as_tensor(policy(obs, env), device=dev, dtype=env.dtype)
+            obs, reward, _, _, info = env.step(action)
+            actions[:, t] = action
+            rewards[:, t] = reward
+    finally:
+        env.final_obs = final_obs
     return Collected(frames, force, actions, rewards, starts)

@@ -107,3 +107,18 @@ def put_state(state: Any, idx: Tensor, sub: Any) -> Any:
         x[idx] = getattr(sub, f.name)
         out[f.name] = x
     return type(state)(**out)
+
+
+def cat_state(a: Any, b: Any) -> Any:
+    """The rows of state ``a`` followed by those of ``b`` (one batch, e.g. for one render)."""
+    return type(a)(
+        **{
+            f.name: torch.cat((getattr(a, f.name), getattr(b, f.name)))
+            for f in dataclasses.fields(a)
+        }
+    )
+
+
+def batch_size(state: Any) -> int:
+    """The batch size ``B`` of a state dataclass (its first field's leading dim)."""
+    return int(getattr(state, dataclasses.fields(state)[0].name).shape[0])

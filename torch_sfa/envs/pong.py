@@ -225,8 +225,8 @@ def Pong(
     ``Pong(num_envs, image_size, paddle_speed, **more PongParams fields, **options)`` or
     ``Pong(num_envs, params=PongParams(...), **options)``, where ``options`` are the
     ``VectorEnv`` keywords (``time_frame``, ``device``, ``seed``, ``dtype``,
-    ``reuse_buffers``). Unset fields take the ``PongParams`` defaults; a field given next
-    to ``params`` is an error. (A function named like the class it used to be.)
+    ``reuse_buffers``, ``final_obs``). Unset fields take the ``PongParams`` defaults; a
+    field given next to ``params`` is an error. (A function named like the class it used to be.)
     Action: ``(B,)`` floats, paddle velocity ``paddle_speed * clamp(a, -1, 1)`` units per
     step (positive = down).
     """

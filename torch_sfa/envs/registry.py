@@ -45,8 +45,8 @@ def make_env(task: str | Dynamics, num_envs: int, params: Any = None, **kwargs: 
 
     ``params``: an instance of the task's params type, or None for one built from the
     params-field keywords (the rest default); the ``VectorEnv`` options (``time_frame``,
-    ``device``, ``seed``, ``dtype``, ``reuse_buffers``) go by keyword. Bad values raise
-    ``ArgumentError`` naming the field (``image_size``) or option (``num_envs``).
+    ``device``, ``seed``, ``dtype``, ``reuse_buffers``, ``final_obs``) go by keyword. Bad
+    values raise ``ArgumentError`` naming the field (``image_size``) or option (``num_envs``).
     ``make_env("pong", 8, image_size=20, seed=0)`` equals ``Pong(8, 20, seed=0)``.
     """
     return VectorEnv.build(get_dynamics(task), num_envs, params, **kwargs)

@@ -40,11 +40,6 @@ def fitting_mode() -> Iterator[None]:
         yield
 
 
-def _version(t: Tensor) -> int:
-    """The in-place version counter of t; -1 for an inference tensor (it has none)."""
-    return -1 if t.is_inference() else t._version
-
-
 class NotFittedError(ValueError, AttributeError):
     """Raised when a layer that needs fitting is used before `fit`/`finalize`."""
 
@@ -253,7 +248,10 @@ class ProjectionLayer(FitLayer):
         until the buffers change (a rollout calls this thousands of times per second)."""
         mean, proj = self.mean, self.projection
         cached = self._projector
-        key = (x.dtype, _version(mean), _version(proj))
+        try:
+            key = (x.dtype, mean._version, proj._version)
+        except RuntimeError:  # inference tensors (assigned by hand) have no version counter
+            key = (x.dtype, -1, -1)
         if cached is None or cached[0] != key or cached[1] is not mean or cached[2] is not proj:
             # built outside inference mode, from ordinary tensors, so the cache serves both
             # inference-mode forwards and forwards with autograd
