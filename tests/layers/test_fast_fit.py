@@ -26,9 +26,10 @@ def _stack(matmul_dtype: torch.dtype) -> torch.nn.Sequential:
 
 
 def _reference(x, monkeypatch) -> torch.Tensor:
-    """The slow path: float64 products and eigh whitening in every SFA."""
+    """The slow path: float64 products, eigh whitening and full eigh solves in every SFA."""
     with monkeypatch.context() as mp:
         mp.setattr(linalg, "_full_rank_cholesky", lambda corr, tol: None)
+        mp.setattr(linalg, "_SUBSPACE_FROM", 10**9)
         return fit(_stack(torch.float64), x)(x)
 
 
@@ -97,3 +98,22 @@ def test_add_gram_upper_strips_equal_the_full_product(d):
     linalg.add_gram(acc, x)
     linalg.add_gram(acc, x)
     torch.testing.assert_close(linalg.symmetric(acc), 2 * x.T @ x, rtol=1e-12, atol=1e-12)
+
+
+def test_slowest_subspace_iteration_matches_eigh(monkeypatch):
+    monkeypatch.setattr(linalg, "_SUBSPACE_FROM", 100)
+    g = torch.Generator().manual_seed(0)
+    q = torch.linalg.qr(torch.randn(400, 400, generator=g, dtype=torch.float64))[0]
+    vals = torch.linspace(0.01, 4, 400, dtype=torch.float64) ** 2
+    m = (q * vals) @ q.T
+    got_vals, got_vecs = linalg.slowest(m, 8)
+    torch.testing.assert_close(got_vals, vals[:8], rtol=1e-10, atol=0)
+    cos = (got_vecs * q[:, :8]).sum(0).abs()
+    torch.testing.assert_close(cos, torch.ones(8, dtype=torch.float64), rtol=0, atol=1e-10)
+
+
+def test_slowest_falls_back_to_eigh_when_not_positive_definite(monkeypatch):
+    monkeypatch.setattr(linalg, "_SUBSPACE_FROM", 100)
+    m = torch.diag(torch.linspace(-1, 1, 400, dtype=torch.float64))
+    vals, _ = linalg.slowest(m, 4)
+    torch.testing.assert_close(vals, torch.linspace(-1, 1, 400, dtype=torch.float64)[:4])

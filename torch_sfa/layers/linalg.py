@@ -194,6 +194,44 @@ def _full_rank_cholesky(corr: Tensor, rank_tol: float) -> Tensor | None:
     return chol
 
 
+#: `slowest` uses subspace iteration from this size on (smaller: a full eigh is cheap)
+_SUBSPACE_FROM = 1000
+
+
+def slowest(m: Tensor, k: int, *, iters: int = 40, tol: float = 1e-12) -> tuple[Tensor, Tensor]:
+    """The k smallest eigenpairs (ascending values (k,), vectors (D, k)) of a symmetric
+    positive definite m, e.g. SFA's whitened difference covariance.
+
+    From ``_SUBSPACE_FROM`` on: inverse subspace iteration on a block of 2k + 32 vectors
+    with the Cholesky factor of m and a Rayleigh-Ritz step per iteration, stopped when every
+    wanted residual ||m v - theta v|| is <= ``tol`` * ||m||_F; that is ~3 D^2 (2k + 32)
+    flops per iteration instead of an O(D^3) full eigendecomposition. Falls back to
+    torch.linalg.eigh when m is small, not positive definite or the iteration has not
+    converged after ``iters`` steps, so the result is always as accurate as eigh's.
+    """
+    d = m.shape[0]
+    p = min(d, 2 * k + 32)
+    if d < _SUBSPACE_FROM or 3 * p > d:
+        vals, vecs = torch.linalg.eigh(m)
+        return vals[:k], vecs[:, :k]
+    chol, info = torch.linalg.cholesky_ex(m)
+    if int(info) == 0:
+        g = torch.Generator(device=m.device).manual_seed(0)
+        q = torch.linalg.qr(torch.randn(d, p, generator=g, dtype=m.dtype, device=m.device))[0]
+        bound = tol * float(torch.linalg.matrix_norm(m))
+        for _ in range(iters):
+            z = torch.linalg.solve_triangular(chol, q, upper=False)  # 2x cholesky_solve's speed
+            q = torch.linalg.qr(torch.linalg.solve_triangular(chol.T, z, upper=True))[0]
+            mq = m @ q
+            theta, s = torch.linalg.eigh((q.T @ mq + mq.T @ q) * 0.5)
+            q, mq = q @ s, mq @ s
+            resid = (mq[:, :k] - q[:, :k] * theta[:k]).norm(dim=0)
+            if float(resid.max()) <= bound:
+                return theta[:k], q[:, :k]
+    vals, vecs = torch.linalg.eigh(m)
+    return vals[:k], vecs[:, :k]
+
+
 def output_count(
     name: str, out_features: int | None, rank: int, deficit: int, width: int, clip: bool
 ) -> int:

@@ -10,7 +10,7 @@ from torch import Tensor
 from .arguments import check_choice
 from .base import FitStats, ProjectionLayer
 from .data import SUPPORTED_DTYPES
-from .linalg import Moments, Sphere, add_gram, fix_signs, output_count, symmetric
+from .linalg import Moments, Sphere, add_gram, fix_signs, output_count, slowest, symmetric
 
 #: time steps are processed in blocks of about this many elements (float64 copies)
 _BLOCK_ELEMENTS = 1 << 23
@@ -113,8 +113,8 @@ class SFA(ProjectionLayer):
         sphere = Sphere.of(cov, self.rank_tol, name)
         deficit = sphere.deficit
         k = output_count(name, self.out_features, sphere.rank, deficit, cov.shape[0], self.clip)
-        dvals, dvecs = torch.linalg.eigh(sphere.reduce(symmetric(st.dscatter) / st.nd))
+        dvals, dvecs = slowest(sphere.reduce(symmetric(st.dscatter) / st.nd), k)
         self.mean = mean
-        self.projection = fix_signs(sphere.expand(dvecs[:, :k]))
+        self.projection = fix_signs(sphere.expand(dvecs))
         self.delta = dvals[:k].clamp_min(0)
         self.rank_deficit = torch.tensor(deficit, device=mean.device)
