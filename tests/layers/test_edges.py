@@ -255,3 +255,19 @@ def test_buffers_assigned_from_inference_tensors_still_serve_autograd():
     expected = SFA(3).fit(X)(X)
     torch.testing.assert_close(layer(X), expected)
     _grad_forward(layer, X)
+
+
+def test_a_layer_fit_that_stops_early_leaves_the_layer_unfitted():
+    layer = SFA(3).fit(X)
+
+    def chunks():
+        yield X
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        layer.fit(chunks)
+    assert not layer.is_fitted and layer._stats is None
+    layer.fit(X)
+    with pytest.raises(ValueError, match="episode_starts must have shape"):
+        layer.fit(X, torch.zeros(1, 1, dtype=torch.bool))
+    assert not layer.is_fitted

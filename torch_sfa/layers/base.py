@@ -130,11 +130,16 @@ class FitLayer(nn.Module):
     stop_training = finalize  # MDP spelling
 
     def fit(self, data: Any, episode_starts: Any = None) -> FitLayer:
-        """Reset, accumulate every chunk of `data`, then solve."""
+        """Reset, accumulate every chunk of `data`, then solve. If it stops early (an error,
+        KeyboardInterrupt) the layer is left unfitted, as `torch_sfa.fit` leaves it."""
         self._stats = None
-        for x, s in iter_chunks(type(self).__name__ + ".fit", data, episode_starts):
-            self.partial_fit(x, s)
-        return self.finalize()
+        try:
+            for x, s in iter_chunks(type(self).__name__ + ".fit", data, episode_starts):
+                self.partial_fit(x, s)
+            return self.finalize()
+        except BaseException:
+            self.reset()
+            raise
 
     def _start_stats(self, x: Tensor) -> FitStats:
         """Empty statistics for data like the first chunk x (N, T, D)."""
