@@ -3,6 +3,11 @@
     python benchmarks/bench_layers.py [--device cpu|cuda] [--frames 20000] [--size 50]
         [--parts] [--fit-only] [--repeats N]
 
+``--mdp-python PATH`` also fits the same frames with MDP 3.6's equivalent flow
+(NoiseNode -> SFANode(32) -> 4 x [NoiseNode -> QuadraticExpansionNode -> SFANode(32)],
+noise std fixed to what torch_sfa's relative Noise draws) in that interpreter (MDP 3.6 needs
+numpy < 1.24, hence its own venv) and prints the two fit times side by side.
+
 ``--parts`` adds the per-part breakdown of a second, hand-driven fit: per fittable layer
 the accumulation (X^T X and dX^T dX products, casts and copies), the solve
 (eigh/Cholesky) and the propagation (forward of the layer and those before it), plus the
@@ -24,7 +29,9 @@ import argparse
 import os
 import resource
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -137,6 +144,45 @@ def parts(chunks: list[torch.Tensor], model: torch.nn.Sequential) -> list[tuple[
     return out
 
 
+MDP_SCRIPT = """
+import sys, time
+import numpy as np
+import mdp
+x = np.load(sys.argv[1]).astype("float64")
+chunk, in_std, std = int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])
+def noise(s):
+    return mdp.nodes.NoiseNode(noise_args=(0, s))
+nodes = [noise(in_std), mdp.nodes.SFANode(output_dim=32)]
+for _ in range(4):
+    nodes += [noise(std), mdp.nodes.QuadraticExpansionNode(), mdp.nodes.SFANode(output_dim=32)]
+flow = mdp.Flow(nodes)
+chunks = [x[i : i + chunk] for i in range(0, len(x), chunk)]
+t0 = time.perf_counter()
+flow.train([chunks] * len(nodes))
+print(time.perf_counter() - t0)
+"""
+
+
+def mdp_fit_seconds(python: str, frames: torch.Tensor, chunk: int) -> float:
+    """Seconds of MDP 3.6's flow fit on the same frames, run in the interpreter `python`."""
+    import numpy as np
+
+    x = frames.cpu().numpy()
+    in_std = 0.005 * float(np.sqrt(x.var(0).sum()))  # Noise(relative="total") on the frames
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "frames.npy")
+        np.save(path, x)
+        out = subprocess.run(
+            [python, "-c", MDP_SCRIPT, path, str(chunk), str(in_std), "0.01"],
+            capture_output=True,
+            text=True,
+            env={**os.environ, "OMP_NUM_THREADS": str(torch.get_num_threads())},
+        )
+    if out.returncode != 0:
+        raise RuntimeError(f"the MDP fit failed:\n{out.stderr[-2000:]}")
+    return float(out.stdout.strip().splitlines()[-1])
+
+
 def forward_throughput(device: torch.device, reps: int) -> float:
     """Median frames/s of a 4096 x 100 batch through a stack fitted on 10x10 frames."""
     data = blob_frames(5000, 10, seed=1, device=device)
@@ -168,6 +214,7 @@ def main() -> None:
     p.add_argument("--parts", action="store_true", help="print the per-part breakdown")
     p.add_argument("--fit-only", action="store_true", help="only the fit (and --parts)")
     p.add_argument("--repeats", type=int, default=1, help="fits to time (median printed)")
+    p.add_argument("--mdp-python", default=None, help="an interpreter with MDP 3.6")
     args = p.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -198,6 +245,12 @@ def main() -> None:
         f"fit seconds:       {t_fit:.2f}  (median of {len(fits)}: "
         f"{', '.join(f'{t:.2f}' for t in fits)})"
     )
+    if args.mdp_python:
+        t_mdp = statistics.median(
+            mdp_fit_seconds(args.mdp_python, frames, args.chunk) for _ in range(args.repeats)
+        )
+        print(f"MDP 3.6 fit seconds: {t_mdp:.2f}  (same frames and chunks, {args.mdp_python})")
+        print(f"MDP / torch_sfa:   {t_mdp / t_fit:.2f}x  (target >= 4)")
     if not args.fit_only:
         rank = d - int(model[1].rank_deficit)
         t_roof = 0.5 * (t_roof_before + roofline(chunks, mm_dtype, rank))  # load drifts

@@ -39,15 +39,21 @@ class SFA(ProjectionLayer):
     coefficients are exact zeros) and directions whose eigenvalue of the correlation matrix
     is <= ``rank_tol`` * its largest are dropped, so the rank does not depend on the units
     of any input column (the count is ``rank_deficit``). It then takes the eigenvectors
-    of the whitened difference covariance, ascending. On the fitting data the outputs
-    have zero mean, unit variance (ddof=0) and are decorrelated; ``delta[j]`` is the mean
-    squared forward difference of output j, ascending (slowest first).
+    of the whitened difference covariance, ascending (only the kept ones: `slowest`). On
+    the fitting data the outputs have zero mean, unit variance (ddof=0) and are
+    decorrelated; ``delta[j]`` is the mean squared forward difference of output j,
+    ascending (slowest first).
 
     ``out_features`` larger than the usable rank is an error, unless ``clip=True`` makes it
     an upper bound (the thesis stack asks 32 features of a 25-pixel 5x5 image).
 
     Sign convention: in each column of ``projection`` the coefficient of largest
     magnitude is positive (deterministic and independent of chunking and data order).
+
+    ``matmul_dtype`` is the dtype of the chunk products X^T X and dX^T dX (their sums over
+    chunks are float64): float32 roughly halves the fit time of image data and matched the
+    float64 fit with |corr| >= 0.9999998 per feature on Pong 10x10 (tests/layers/
+    test_fast_fit.py).
 
     Buffers: ``mean`` (D,), ``projection`` (D, K), ``delta`` (K,), ``rank_deficit`` ().
     Forward is ``(x - mean) @ projection`` in the input's dtype, over any leading dims.

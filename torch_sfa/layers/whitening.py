@@ -67,8 +67,10 @@ class _CovarianceLayer(ProjectionLayer):
 class Whitening(_CovarianceLayer):
     """PCA sphering: outputs are the leading principal components scaled to unit variance.
 
-    Components are ordered by decreasing variance (``explained_variance``); directions
-    with eigenvalue <= ``rank_tol`` * largest are dropped. Sign: each column's
+    Components are ordered by decreasing variance (``explained_variance``). The rank is
+    decided on the correlation matrix (directions with eigenvalue <= ``rank_tol`` * its
+    largest are dropped; see `whitener`), so it does not depend on the units of any input
+    column; constant columns get exact zero coefficients. Sign: each column's
     largest-magnitude eigenvector coefficient is positive.
     """
 
