@@ -90,7 +90,9 @@ def test_chunked_equals_one_shot_with_starts_at_cuts(seed, cuts):
     starts = torch.zeros(300, dtype=torch.bool)
     starts[torch.tensor(bounds[1:-1], dtype=torch.long)] = True
     one_shot = SFA().fit(x, episode_starts=starts)
-    torch.testing.assert_close(chunked.delta, one_shot.delta, rtol=1e-8, atol=1e-12)
+    # a 2-sample first chunk shifts by a poor mean: on a mix with cond(cov) ~ 3e8 (seed 212)
+    # the two sums then differ by ~cond * eps
+    torch.testing.assert_close(chunked.delta, one_shot.delta, rtol=1e-6, atol=1e-12)
     torch.testing.assert_close(
         _align(one_shot.projection, chunked.projection), one_shot.projection, rtol=1e-6, atol=1e-8
     )

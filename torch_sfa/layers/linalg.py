@@ -52,8 +52,8 @@ class Moments:
     def mean_cov(self) -> tuple[Tensor, Tensor]:
         """(mean, covariance with ddof=0), float64."""
         m = self.sum / self.n
-        cov = symmetric(self.scatter) / self.n - torch.outer(m, m)
-        return self.shift + m, (cov + cov.T) * 0.5
+        cov = symmetric(self.scatter).div_(self.n).sub_(torch.outer(m, m))  # exactly symmetric
+        return self.shift + m, cov
 
 
 #: column strips of `add_gram`: wide enough for full-speed matrix products
@@ -88,8 +88,13 @@ def _correlation(cov: Tensor, name: str) -> tuple[Tensor, Tensor, Tensor]:
     if live.numel() == 0 or not bool(torch.isfinite(var).all()):
         raise ValueError(f"{name}: the input is constant (zero covariance); nothing to fit")
     scale = var[live].rsqrt()
-    corr = cov[live][:, live] * scale[:, None] * scale
-    return live, scale, (corr + corr.T) * 0.5
+    return live, scale, _scaled(cov, live, scale)
+
+
+def _scaled(a: Tensor, live: Tensor, scale: Tensor) -> Tensor:
+    """diag(scale) a[live][:, live] diag(scale), without the gathers when all are live."""
+    sub = a if live.numel() == a.shape[0] else a[live][:, live]
+    return (sub * scale).mul_(scale[:, None])
 
 
 def _kept(evals: Tensor, rank_tol: float) -> Tensor:
@@ -157,7 +162,7 @@ class Sphere:
 
     def reduce(self, a: Tensor) -> Tensor:
         """W^T a W (r, r) for a symmetric (D, D) a."""
-        a_s = a[self.live][:, self.live] * self.scale[:, None] * self.scale
+        a_s = _scaled(a, self.live, self.scale)
         if self.chol is not None:
             x = torch.linalg.solve_triangular(self.chol, a_s, upper=False)  # L^-1 a_s
             m = torch.linalg.solve_triangular(self.chol, x.T, upper=False)  # L^-1 a_s L^-T
