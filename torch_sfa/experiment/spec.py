@@ -53,7 +53,8 @@ class Task:
 
     def make_env(self, num_envs: int, device: torch.device, seed: int) -> Any:
         """``num_envs`` environments; frames go to a ring of buffers (``collect`` copies
-        them and a rollout uses each observation once)."""
+        them and a rollout uses each observation once), and no ``final_obs`` is drawn (the
+        phases never read it)."""
         from torch_sfa.envs.registry import make_env
 
         return make_env(
@@ -64,6 +65,7 @@ class Task:
             device=device,
             seed=seed,
             reuse_buffers=True,
+            final_obs=False,
         )
 
     @property
