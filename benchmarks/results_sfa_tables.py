@@ -2,8 +2,8 @@
 
 The SFA phase of ``train.py``, size by size, through the library: compose the real config
 (``conf/``, the task's defaults, every option below an override of it), ``build`` it, and
-run ``collect_walk_data`` (training data, tag "collect"; fresh data, tag "analysis") ->
-``fit_stack`` -> ``fit_policy_features``. So ``--seed 0`` measures what ``python train.py
+run the pieces of ``sfa_phase.run_sfa_phase``: ``experiment_walk_data`` (training data, tag
+"collect"; fresh data, tag "analysis") -> ``fit_stack`` -> ``experiment_policy_features``. So ``--seed 0`` measures what ``python train.py
 task=pong seed=0`` measures in its SFA phase. Per size it prints the best |corr| of an
 output with each driving-force component on the fresh data (the feature index is the
 slowness rank, 0 = slowest), eta (Wiskott & Sejnowski 2002) of the inputs, the driving
@@ -45,8 +45,8 @@ from torch_sfa.experiment import thesis_reference as ref
 from torch_sfa.experiment.sfa_phase import (
     Data,
     SfaAnalysis,
-    collect_walk_data,
-    fit_policy_features,
+    experiment_policy_features,
+    experiment_walk_data,
     fit_stack,
     make_stack,
 )
@@ -206,25 +206,12 @@ def first_noise_std(stack: Any, inputs: int) -> float | None:
 def run_size(exp: Experiment, size: int | str) -> SizeResult:
     """The SFA phase of ``train.py`` on one config: collect, fit, analyse."""
     t0 = time.perf_counter()
-    common = dict(envs=exp.collect.envs, seed=exp.seed, device=exp.device, stepping=exp.stepping)
-    common["source"] = exp.features.source
-    train = collect_walk_data(exp.task, frames=exp.collect.frames, tag="collect", **common)
-    fresh = collect_walk_data(exp.task, frames=exp.analysis.frames, tag="analysis", **common)
+    train = experiment_walk_data(exp, "collect")
+    fresh = experiment_walk_data(exp, "analysis")
     t1 = time.perf_counter()
     stack = make_stack(exp).to(exp.device)
     fit_seconds = fit_stack(stack, train)
-    f = exp.features
-    _, analysis = fit_policy_features(
-        stack,
-        train,
-        fresh,
-        names=exp.task.driving_force_names,
-        k=f.k,
-        select_by=f.select,
-        standardize=f.standardize,
-        rl_noise_std=f.rl_noise_std,
-        fit_seconds=fit_seconds,
-    )
+    _, analysis = experiment_policy_features(exp, stack, train, fresh, fit_seconds)
     t2 = time.perf_counter()
     return SizeResult(
         size=size,

@@ -14,8 +14,8 @@ from torch_sfa.experiment.features import PolicyFeatures
 from torch_sfa.experiment.sfa_phase import (
     Data,
     SfaAnalysis,
-    collect_walk_data,
-    fit_policy_features,
+    experiment_policy_features,
+    experiment_walk_data,
     fit_stack,
     make_stack,
 )
@@ -31,18 +31,8 @@ def experiment(*overrides: str) -> Experiment:
 
 
 def walk_data(exp: Experiment, tag: str = "collect", frames: int | None = None) -> Data:
-    """The task's random-walk data: ``collect.frames`` (tag "collect", the training set) or
-    ``analysis.frames`` (tag "analysis", the fresh set) unless ``frames`` is given."""
-    if frames is None:
-        frames = exp.collect.frames if tag == "collect" else exp.analysis.frames
-    return collect_walk_data(
-        exp.task,
-        frames=frames,
-        envs=exp.collect.envs,
-        seed=exp.seed,
-        source=exp.features.source,
-        tag=tag,
-    )
+    """The task's random-walk data as a run collects it (``experiment_walk_data``)."""
+    return experiment_walk_data(exp, tag, frames)
 
 
 def fitted_stack(exp: Experiment, train: Data) -> nn.Module:
@@ -56,14 +46,4 @@ def policy_features(
     exp: Experiment, stack: nn.Module, train: Data, fresh: Data
 ) -> tuple[PolicyFeatures, SfaAnalysis]:
     """``fit_policy_features`` with the experiment's feature settings."""
-    f = exp.features
-    return fit_policy_features(
-        stack,
-        train,
-        fresh,
-        names=exp.task.driving_force_names,
-        k=f.k,
-        select_by=f.select,
-        standardize=f.standardize,
-        rl_noise_std=f.rl_noise_std,
-    )
+    return experiment_policy_features(exp, stack, train, fresh)

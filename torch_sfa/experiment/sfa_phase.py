@@ -237,32 +237,54 @@ def fit_policy_features(
     return features, analysis
 
 
-def run_sfa_phase(exp: Any) -> tuple[PolicyFeatures, SfaAnalysis]:
-    """The whole SFA phase of an ``Experiment``: collect, fit, analyse."""
-    common = dict(
+def experiment_walk_data(
+    exp: Any, tag: str = "collect", frames: int | None = None, progress: bool = False
+) -> Data:
+    """An ``Experiment``'s random-walk data: ``collect.frames`` for tag "collect" (the
+    training set), ``analysis.frames`` for tag "analysis" (the fresh set), unless ``frames``
+    is given; seeded, sourced and stepped as in a run."""
+    if frames is None:
+        frames = exp.collect.frames if tag == "collect" else exp.analysis.frames
+    return collect_walk_data(
+        exp.task,
+        frames=frames,
         envs=exp.collect.envs,
         seed=exp.seed,
         device=exp.device,
         source=exp.features.source,
-        progress=exp.logging.progress,
+        tag=tag,
+        progress=progress,
         stepping=exp.stepping,
     )
-    train = collect_walk_data(exp.task, frames=exp.collect.frames, tag="collect", **common)
-    stack = make_stack(exp).to(exp.device)
-    fit_seconds = fit_stack(stack, train, progress=exp.logging.progress)
-    fresh = collect_walk_data(exp.task, frames=exp.analysis.frames, tag="analysis", **common)
+
+
+def experiment_policy_features(
+    exp: Any, stack: nn.Module, train: Data, fresh: Data, fit_seconds: float = 0.0
+) -> tuple[PolicyFeatures, SfaAnalysis]:
+    """``fit_policy_features`` with an ``Experiment``'s feature and logging settings."""
+    f = exp.features
     return fit_policy_features(
         stack,
         train,
         fresh,
         names=exp.task.driving_force_names,
-        k=exp.features.k,
-        select_by=exp.features.select,
-        standardize=exp.features.standardize,
-        rl_noise_std=exp.features.rl_noise_std,
+        k=f.k,
+        select_by=f.select,
+        standardize=f.standardize,
+        rl_noise_std=f.rl_noise_std,
         sample_frames=exp.logging.frames,
         fit_seconds=fit_seconds,
     )
+
+
+def run_sfa_phase(exp: Any) -> tuple[PolicyFeatures, SfaAnalysis]:
+    """The whole SFA phase of an ``Experiment``: collect, fit, analyse."""
+    progress = exp.logging.progress
+    train = experiment_walk_data(exp, "collect", progress=progress)
+    stack = make_stack(exp).to(exp.device)
+    fit_seconds = fit_stack(stack, train, progress=progress)
+    fresh = experiment_walk_data(exp, "analysis", progress=progress)
+    return experiment_policy_features(exp, stack, train, fresh, fit_seconds)
 
 
 def make_stack(exp: Any) -> nn.Module:
