@@ -162,20 +162,11 @@ class VectorEnv:
         state, reward, terminated, truncated = self.dynamics.step(self._state, action, self.params)
         done = terminated | truncated
         any_done = bool(done.any())
-        ended = None
-        if any_done and not self.final_obs:
-            state = where_state(done, self._fresh(self.num_envs), state)
-            frame = self._draw(state)
-        elif any_done:
-            idx = done.nonzero().squeeze(1)
-            last = take_state(state, idx)  # the ended episodes' final state, before the reset
-            state = where_state(done, self._fresh(self.num_envs), state)
-            frame, last_frame = self._render_with(state, last)
+        state, frame, ended = self._restart_and_render(state, done, any_done, self._draw)
+        if ended is not None:
             if self.reuse_buffers:
                 frame = self._next_buffer_view().copy_(frame)
-            ended = (idx, last, last_frame, self._frame[idx])
-        else:
-            frame = self._draw(state)
+            ended = (*ended, self._frame[ended[0]])  # their frames before this step
         self._state = state
         if self.time_frame:
             self._prev = (
@@ -199,17 +190,14 @@ class VectorEnv:
             return self._obs(), reward, stopped, stopped.clone(), {"episode_starts": stopped}
         sub, r, te, tr = self.dynamics.step(take_state(self._state, idx), action[idx], self.params)
         done = te | tr
-        ended = None
-        if self.final_obs and bool(done.any()):
-            rows = done.nonzero().squeeze(1)
-            last = take_state(sub, rows)
-            sub = where_state(done, self._fresh(idx.numel()), sub)
-            frame_sub, last_frame = self._render_with(sub, last)
-            ended = (idx[rows], last, last_frame, self._frame[idx[rows]])
-        else:
-            if bool(done.any()):
-                sub = where_state(done, self._fresh(idx.numel()), sub)
-            frame_sub = self.dynamics.render(sub, self.params).to(self.dtype)
+
+        def render(state: Any) -> Tensor:
+            return self.dynamics.render(state, self.params).to(self.dtype)
+
+        sub, frame_sub, ended = self._restart_and_render(sub, done, bool(done.any()), render)
+        if ended is not None:  # rows of the sub-batch -> rows of the batch
+            rows = idx[ended[0]]
+            ended = (rows, *ended[1:], self._frame[rows])  # their frames before this step
         self._state = put_state(self._state, idx, sub)
         if self.time_frame:
             prev = self._prev.clone()
@@ -227,6 +215,26 @@ class VectorEnv:
         if ended is not None:
             info.update(self._finals(obs, starts, *ended))
         return obs, reward, terminated, truncated, info
+
+    def _restart_and_render(
+        self, state: Any, done: Tensor, any_done: bool, draw: Any
+    ) -> tuple[Any, Tensor, tuple[Tensor, Any, Tensor] | None]:
+        """Restart the episodes that ended (the rows of ``done``) and ``draw`` the frames.
+
+        With ``final_obs`` the ended episodes' final states are drawn in the same render
+        call; returns ``(state, frames, ended)``, ``ended`` being ``(rows, final states,
+        their frames)`` or None when no episode ended or ``final_obs`` is off.
+        """
+        if not any_done:
+            return state, draw(state), None
+        if not self.final_obs:
+            state = where_state(done, self._fresh(done.shape[0]), state)
+            return state, draw(state), None
+        rows = done.nonzero().squeeze(1)
+        last = take_state(state, rows)  # the ended episodes' final state, before the reset
+        state = where_state(done, self._fresh(done.shape[0]), state)
+        frame, last_frame = self._render_with(state, last)
+        return state, frame, (rows, last, last_frame)
 
     def _render_with(self, state: Any, last: Any) -> tuple[Tensor, Tensor]:
         """Frames of ``state`` and of the ended episodes' ``last`` states, in ``dtype``, drawn
