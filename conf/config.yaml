@@ -24,6 +24,13 @@ collect:
   frames: 96000      # total frames over all environments (each env runs frames / envs steps);
                      # fewer overfit the quadratic layers (docs/results.md, table 4.1)
   envs: 64           # independent sequences; time derivatives never cross them
+  stream: auto       # auto | true | false: stream the walk instead of holding it (auto: when
+                     # the training + analysis frames in float32 exceed 2 GiB, e.g. 200x200).
+                     # Every pass (one per fitted layer, two for the analysis) re-runs the walk
+                     # from its seeds: envs in groups, each group's walk in time blocks
+  chunk_mb: 160      # MiB of frames per streamed chunk (~1000 frames at 200x200; the stack
+                     # widens a chunk ~6x inside); a time difference across blocks of S steps
+                     # is lost (1/S of them; blocks of >= 256 steps come first)
 
 # Correlation analysis: fresh random-walk data (64 x 500 frames, as in docs/results.md).
 analysis:

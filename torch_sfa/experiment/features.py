@@ -66,9 +66,22 @@ class PolicyFeatures(nn.Module):
 def standardization(y: Tensor, enabled: bool, eps: float = 1e-8) -> tuple[Tensor, Tensor]:
     """Per-column mean and std of ``y`` (..., T, K) (ddof 0); constant columns get std 1."""
     if not enabled:
-        zeros = torch.zeros(y.shape[-1], dtype=y.dtype, device=y.device)
-        return zeros, torch.ones_like(zeros)
+        return unit_scaling(y.shape[-1], y.dtype, y.device)
     flat = y.reshape(-1, y.shape[-1]).double()
-    mean, std = flat.mean(0), flat.std(0, correction=0)
+    return scaling(flat.mean(0), flat.std(0, correction=0), y.dtype, eps)
+
+
+def unit_scaling(k: int, dtype: torch.dtype, device: Any) -> tuple[Tensor, Tensor]:
+    """Mean 0 and std 1 for ``k`` columns: standardization switched off."""
+    zeros = torch.zeros(k, dtype=dtype, device=device)
+    return zeros, torch.ones_like(zeros)
+
+
+def scaling(
+    mean: Tensor, std: Tensor, dtype: torch.dtype, eps: float = 1e-8
+) -> tuple[Tensor, Tensor]:
+    """The standardization of columns with these (float64) mean and std (ddof 0), in
+    ``dtype``: a std of at most ``eps`` (a constant column) becomes 1. The streamed SFA
+    phase gives its running moments here, the in-memory one ``standardization``'s."""
     std = torch.where(std > eps, std, torch.ones_like(std))
-    return mean.to(y.dtype), std.to(y.dtype)
+    return mean.to(dtype), std.to(dtype)

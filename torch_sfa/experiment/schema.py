@@ -192,10 +192,20 @@ class HillClimberConfig:
 # -------------------------------------------------------------------- phase settings
 @dataclass
 class CollectConfig:
-    """SFA-phase data: ``frames`` in total from ``envs`` independent random walks."""
+    """SFA-phase data: ``frames`` in total from ``envs`` independent random walks.
+
+    ``stream``: ``auto`` (stream when the training and analysis frames in float32 would
+    take more than 2 GiB), ``true`` or ``false`` (OmegaConf has no unions: checked in
+    ``__post_init__``). A streamed phase re-runs the walk from its seeds for every pass and
+    holds one chunk of at most ``chunk_mb`` MiB of frames (> 0) at a time: environments in
+    groups, each group's walk in time blocks (``experiment/walk_stream.py``); a time
+    difference across a block boundary is lost (1/S of them for blocks of S steps).
+    """
 
     frames: int = 96000
     envs: int = 64
+    stream: Any = "auto"
+    chunk_mb: float = 160.0
 
     def __post_init__(self) -> None:
         _check_int("collect", "envs", self.envs, 1)
@@ -204,6 +214,18 @@ class CollectConfig:
             raise ArgumentError(
                 "collect", "frames", self.frames, f"gives < 2 frames per env (envs={self.envs})"
             )
+        self.stream = _stream_setting(self.stream)
+        _check_number("collect", "chunk_mb", self.chunk_mb, zero=False)
+
+
+def _stream_setting(value: Any) -> bool | str:
+    """``collect.stream`` as True, False or "auto" (a "true"/"false" string is accepted)."""
+    if isinstance(value, str) and value.lower() in ("auto", "true", "false"):
+        low = value.lower()
+        return low if low == "auto" else low == "true"
+    if isinstance(value, bool):
+        return value
+    raise ArgumentError("collect", "stream", value, "must be auto, true or false")
 
 
 @dataclass

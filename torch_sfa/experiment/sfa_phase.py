@@ -7,12 +7,19 @@ Plain functions of typed arguments, callable from a test, a benchmark or a noteb
 - ``fit_stack(stack, data) -> seconds``: ``torch_sfa.fit`` with a progress bar;
 - ``fit_policy_features(stack, train, fresh, ...) -> (PolicyFeatures, SfaAnalysis)``: eta of
   every input, driving-force component and output, the k policy features, and the
-  correlation of every output with the driving force on fresh data.
+  correlation of every output with the driving force on fresh data;
+  the same from ``WalkStream``s (``walk_stream.py``) in one pass over each, with running
+  statistics (``torch_sfa.analysis.SlownessStats``, ``CorrelationStats``) instead of the data.
+
+``run_sfa_phase(exp)`` holds the walk in memory, or streams it when ``collect.stream`` says
+so (``auto``: when the training and analysis frames would take more than 2 GiB).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import math
 import time
 from collections.abc import Callable
 from contextlib import nullcontext
@@ -23,8 +30,10 @@ import torch
 from torch import Tensor, nn
 from tqdm.auto import tqdm
 
+from torch_sfa.analysis import CorrelationStats, SlownessStats, best_of
 from torch_sfa.errors import ConfigError
-from torch_sfa.experiment.features import PolicyFeatures, standardization
+from torch_sfa.experiment.features import PolicyFeatures, scaling, standardization, unit_scaling
+from torch_sfa.experiment.walk_stream import WalkChunk, WalkStream, should_stream, walk_bytes
 from torch_sfa.seeding import derive_seed
 
 CONSTANT_VAR = 1e-10  # a column whose variance is below this carries no information
@@ -84,8 +93,21 @@ def eta_of(y: Tensor, starts: Tensor) -> tuple[Tensor, Tensor]:
     from torch_sfa import slowness
 
     var = y.reshape(-1, y.shape[-1]).double().var(0, correction=0)
-    nonconst = var > CONSTANT_VAR * var.max().clamp(min=1.0)
     _, eta = slowness(y, episode_starts=starts)
+    return _eta_columns(var, eta)
+
+
+def eta_of_stats(stats: SlownessStats, dtype: torch.dtype = torch.float32) -> tuple[Tensor, Tensor]:
+    """``eta_of`` from running statistics; eta is rounded to ``dtype`` first, as
+    ``slowness`` returns it in the data's dtype."""
+    _, eta = stats.slowness()
+    return _eta_columns(stats.var, eta.to(dtype))
+
+
+def _eta_columns(var: Tensor, eta: Tensor) -> tuple[Tensor, Tensor]:
+    """eta (CPU float32) with 0 for the constant columns (variance ``var`` below
+    ``CONSTANT_VAR`` of the largest, or 1) and for NaN/inf, and the non-constant mask."""
+    nonconst = var > CONSTANT_VAR * var.max().clamp(min=1.0)
     eta = torch.nan_to_num(eta.double(), nan=0.0, posinf=0.0).where(nonconst, torch.zeros_like(var))
     return eta.float().cpu(), nonconst.cpu()
 
@@ -160,9 +182,10 @@ def _outputs(stack: nn.Module, x: Tensor) -> Tensor:
         return stack.eval()(x)
 
 
-def fit_stack(stack: nn.Module, data: Data, *, progress: bool = False) -> float:
-    """Fit ``stack`` layer by layer on ``data.inputs`` with ``torch_sfa.fit``; return the
-    seconds. The progress bar counts fitted layers."""
+def fit_stack(stack: nn.Module, data: Data | WalkStream, *, progress: bool = False) -> float:
+    """Fit ``stack`` layer by layer on ``data.inputs`` with ``torch_sfa.fit`` (a
+    ``WalkStream``: streamed, one pass per fittable layer); return the seconds. The progress
+    bar counts fitted layers."""
     from torch_sfa import fit, is_fittable
     from torch_sfa.fitting import leaves
 
@@ -174,14 +197,53 @@ def fit_stack(stack: nn.Module, data: Data, *, progress: bool = False) -> float:
             bar.update(1)
             bar.set_postfix(layer=f"{i}:{type(m).__name__}")
 
-        fit(stack, data.inputs, episode_starts=data.starts, on_layer=done)
+        if isinstance(data, Data):
+            fit(stack, data.inputs, episode_starts=data.starts, on_layer=done)
+        else:
+            fit(stack, _same_noise(stack, data.fit_chunks), on_layer=done)
     return time.perf_counter() - t0
+
+
+def _same_noise(stack: nn.Module, factory: Callable[[], Any]) -> Callable[[], Any]:
+    """``factory`` that first reseeds the stack's seeded ``Noise`` layers, so every pass of a
+    streamed fit draws the noise the first pass drew: layer i is fitted on the same noisy
+    data its fitted prefix saw (as in memory, where the data passes each layer once). A
+    stream of one chunk then fits exactly what the in-memory fit does."""
+    from torch_sfa.layers.noise import Noise
+
+    def chunks() -> Any:
+        for m in stack.modules():
+            if isinstance(m, Noise):
+                m.reseed()
+        return factory()
+
+    return chunks
+
+
+@dataclass
+class Measured:
+    """What both SFA-phase paths measure before the k policy features are chosen, and how
+    they get the rest: ``standardize(index)`` -> (mean, std) of those outputs on the
+    training data, ``correlate()`` -> (best output, its r) per driving-force component on
+    the fresh data."""
+
+    eta_pixels: Tensor
+    eta_inputs: Tensor
+    input_nonconst: Tensor
+    eta_driving_force: Tensor
+    eta_features: Tensor
+    feature_nonconst: Tensor
+    sample_frames: Tensor
+    frames_collected: int
+    device: torch.device  # where the outputs (and the policy features' buffers) live
+    standardize: Callable[[Tensor], tuple[Tensor, Tensor]]
+    correlate: Callable[[], tuple[Tensor, Tensor]]
 
 
 def fit_policy_features(
     stack: nn.Module,
-    train: Data,
-    fresh: Data,
+    train: Data | Callable[[], Any],
+    fresh: Data | Callable[[], Any],
     *,
     names: tuple[str, ...],
     k: int | str = 8,
@@ -195,8 +257,48 @@ def fit_policy_features(
 
     eta on ``train`` (inputs, pixels, driving force, outputs), the k policy features
     (``k`` int, ``auto`` or ``all``; the slowest or the first), standardized on ``train``,
-    and each driving-force component's best-correlated output on ``fresh``.
+    and each driving-force component's best-correlated output on ``fresh``. ``train`` and
+    ``fresh`` are ``Data``, or streams of ``WalkChunk`` (``_measure_stream``).
     """
+    measure = _measure_data if isinstance(train, Data) else _measure_stream
+    m = measure(stack, train, fresh, standardize, sample_frames)  # type: ignore[arg-type]
+    if not bool(m.input_nonconst.any()):
+        raise ConfigError("task", names, "gives constant inputs: nothing to learn from")
+    eta_input_min = float(m.eta_inputs[m.input_nonconst].min())
+    chosen = choose_k(k, m.eta_features, m.feature_nonconst, eta_input_min)
+    index = select(m.eta_features, m.feature_nonconst, chosen, select_by)
+    mean, std = m.standardize(index.to(m.device))
+    features = PolicyFeatures(stack, index.to(m.device), mean, std, noise_std=rl_noise_std)
+
+    best_idx, best_corr = m.correlate()
+    correlation = {
+        name: {"feature": int(i), "corr": float(r)}
+        for name, i, r in zip(names, best_idx.tolist(), best_corr.tolist(), strict=True)
+    }
+    eta_df = m.eta_driving_force.tolist()
+    analysis = SfaAnalysis(
+        eta_pixels=m.eta_pixels,
+        eta_inputs=m.eta_inputs,
+        input_nonconst=m.input_nonconst,
+        eta_input_min=eta_input_min,
+        eta_features=m.eta_features,
+        eta_driving_force={n: float(e) for n, e in zip(names, eta_df, strict=True)},
+        num_features=int(m.eta_features.numel()),
+        k=chosen,
+        selected=index.tolist(),
+        correlation=correlation,
+        sample_frames=m.sample_frames,
+        frames_collected=m.frames_collected,
+        fit_seconds=float(fit_seconds),
+    )
+    return features, analysis
+
+
+def _measure_data(
+    stack: nn.Module, train: Data, fresh: Data, standardize: bool, sample_frames: int
+) -> Measured:
+    """``Measured`` of data in memory: ``eta_of`` each tensor, ``standardization`` of the
+    chosen outputs, ``best_correlations`` on the fresh outputs."""
     from torch_sfa.analysis import best_correlations
 
     eta_pixels, _ = eta_of(train.frames, train.starts)
@@ -204,37 +306,109 @@ def fit_policy_features(
     eta_df, _ = eta_of(train.driving_force, train.starts)
     y = _outputs(stack, train.inputs)
     eta_features, feat_nonconst = eta_of(y, train.starts)
-    if not bool(input_nonconst.any()):
-        raise ConfigError("task", names, "gives constant inputs: nothing to learn from")
-    eta_input_min = float(eta_inputs[input_nonconst].min())
-    chosen = choose_k(k, eta_features, feat_nonconst, eta_input_min)
-    index = select(eta_features, feat_nonconst, chosen, select_by)
-    device = y.device
-    mean, std = standardization(y.index_select(-1, index.to(device)), standardize)
-    features = PolicyFeatures(stack, index.to(device), mean, std, noise_std=rl_noise_std)
-
-    y_fresh = _outputs(stack, fresh.inputs)
-    best_idx, best_corr = best_correlations(y_fresh, fresh.driving_force)
-    correlation = {
-        name: {"feature": int(i), "corr": float(r)}
-        for name, i, r in zip(names, best_idx.tolist(), best_corr.tolist(), strict=True)
-    }
-    analysis = SfaAnalysis(
+    return Measured(
         eta_pixels=eta_pixels,
         eta_inputs=eta_inputs,
         input_nonconst=input_nonconst,
-        eta_input_min=eta_input_min,
+        eta_driving_force=eta_df,
         eta_features=eta_features,
-        eta_driving_force={n: float(e) for n, e in zip(names, eta_df.tolist(), strict=True)},
-        num_features=int(y.shape[-1]),
-        k=chosen,
-        selected=index.tolist(),
-        correlation=correlation,
+        feature_nonconst=feat_nonconst,
         sample_frames=train.frames[0, :sample_frames].cpu().clone(),
         frames_collected=int(train.frames.shape[0] * train.frames.shape[1]),
-        fit_seconds=float(fit_seconds),
+        device=y.device,
+        standardize=lambda index: standardization(y.index_select(-1, index), standardize),
+        correlate=lambda: best_correlations(_outputs(stack, fresh.inputs), fresh.driving_force),
     )
-    return features, analysis
+
+
+def _measure_stream(
+    stack: nn.Module,
+    train: Callable[[], Any],
+    fresh: Callable[[], Any],
+    standardize: bool,
+    sample_frames: int,
+) -> Measured:
+    """``Measured`` of streams of ``WalkChunk`` (``train()`` and ``fresh()`` each give a
+    fresh iterable; a ``WalkStream`` is one): one pass over ``train`` for every eta and the
+    outputs' moments, one over ``fresh`` for the correlations; memory: a chunk and a few
+    float64 numbers per column. The in-memory result up to rounding when each sequence is
+    one chunk; otherwise eta misses the differences across chunk boundaries
+    (``SlownessStats``)."""
+    stats, samples = _train_stats(stack, train(), sample_frames)
+    out = stats["outputs"]
+    assert out.mean is not None  # _train_stats refuses an empty stream
+    dtype = samples.dtype
+    eta_features, feat_nonconst = eta_of_stats(out, dtype)
+    eta_inputs, input_nonconst = eta_of_stats(stats[stats["source"]], dtype)
+
+    def scale(index: Tensor) -> tuple[Tensor, Tensor]:
+        if not standardize:
+            return unit_scaling(index.numel(), dtype, index.device)
+        return scaling(out.mean[index], out.std[index], dtype)
+
+    return Measured(
+        eta_pixels=eta_of_stats(stats["frames"], dtype)[0],
+        eta_inputs=eta_inputs,
+        input_nonconst=input_nonconst,
+        eta_driving_force=eta_of_stats(stats["driving_force"], dtype)[0],
+        eta_features=eta_features,
+        feature_nonconst=feat_nonconst,
+        sample_frames=samples.cpu(),
+        frames_collected=stats["frames"].frames,
+        device=out.mean.device,
+        standardize=scale,
+        correlate=lambda: _stream_correlations(stack, fresh(), dtype),
+    )
+
+
+def _train_stats(
+    stack: nn.Module, chunks: Any, sample_frames: int
+) -> tuple[dict[str, Any], Tensor]:
+    """One pass over the training chunks: ``SlownessStats`` of the frames, the driving
+    force and the stack's outputs (the inputs are the frames or the driving force: their
+    stats are under ``stats[stats["source"]]``), and the first ``sample_frames`` frames of
+    the first sequence."""
+    stats: dict[str, Any] = {n: SlownessStats() for n in ("frames", "driving_force", "outputs")}
+    samples: list[Tensor] = []
+    c: WalkChunk | None = None
+    for c in chunks:
+        y = _outputs(stack, c.inputs)
+        for name, x in (("frames", c.frames), ("driving_force", c.driving_force), ("outputs", y)):
+            stats[name].add(x, c.starts, continued=c.continued)
+        if c.group == 0 and (c.t0 == 0 or c.t0 < sample_frames):
+            samples.append(c.frames[0, : max(0, sample_frames - c.t0)].clone())
+    if c is None:
+        raise ValueError("fit_policy_features: the training stream yielded no chunks")
+    stats["source"] = c.source
+    return stats, torch.cat(samples)
+
+
+def _stream_correlations(
+    stack: nn.Module, chunks: Any, dtype: torch.dtype
+) -> tuple[Tensor, Tensor]:
+    """``best_correlations`` of the stack's outputs with the driving force over a stream
+    (r rounded to the outputs' dtype first, as ``correlation`` returns it)."""
+    stats = CorrelationStats()
+    for c in chunks:
+        stats.add(_outputs(stack, c.inputs), c.driving_force)
+    return best_of(stats.correlation().to(dtype))
+
+
+def _walk_settings(exp: Any, tag: str, frames: int | None) -> dict[str, Any]:
+    """The walk keywords of an ``Experiment`` shared by ``collect_walk_data`` and
+    ``WalkStream``: ``collect.frames`` for tag "collect" (the training set),
+    ``analysis.frames`` for tag "analysis" (the fresh set), unless ``frames`` is given."""
+    if frames is None:
+        frames = exp.collect.frames if tag == "collect" else exp.analysis.frames
+    return {
+        "frames": frames,
+        "envs": exp.collect.envs,
+        "seed": exp.seed,
+        "device": exp.device,
+        "source": exp.features.source,
+        "tag": tag,
+        "stepping": exp.stepping,
+    }
 
 
 def experiment_walk_data(
@@ -243,25 +417,33 @@ def experiment_walk_data(
     """An ``Experiment``'s random-walk data: ``collect.frames`` for tag "collect" (the
     training set), ``analysis.frames`` for tag "analysis" (the fresh set), unless ``frames``
     is given; seeded, sourced and stepped as in a run."""
-    if frames is None:
-        frames = exp.collect.frames if tag == "collect" else exp.analysis.frames
-    return collect_walk_data(
-        exp.task,
-        frames=frames,
-        envs=exp.collect.envs,
-        seed=exp.seed,
-        device=exp.device,
-        source=exp.features.source,
-        tag=tag,
-        progress=progress,
-        stepping=exp.stepping,
-    )
+    return collect_walk_data(exp.task, **_walk_settings(exp, tag, frames), progress=progress)
+
+
+def experiment_walk_stream(exp: Any, tag: str = "collect", frames: int | None = None) -> WalkStream:
+    """An ``Experiment``'s random walk as a ``WalkStream``: the walk of
+    ``experiment_walk_data`` in chunks of at most ``collect.chunk_mb`` MiB of frames."""
+    return WalkStream(exp.task, **_walk_settings(exp, tag, frames), chunk_mb=exp.collect.chunk_mb)
+
+
+def experiment_streams(exp: Any) -> bool:
+    """Whether ``exp``'s SFA phase streams its walk (``collect.stream``; ``auto``: when the
+    training and analysis frames and driving force in float32 exceed 2 GiB)."""
+    task = exp.task
+    dim, forces = math.prod(task.frame_shape), len(task.driving_force_names)
+    nbytes = walk_bytes(dim, forces, exp.collect.frames + exp.analysis.frames)
+    return should_stream(exp.collect.stream, nbytes)
 
 
 def experiment_policy_features(
-    exp: Any, stack: nn.Module, train: Data, fresh: Data, fit_seconds: float = 0.0
+    exp: Any,
+    stack: nn.Module,
+    train: Data | WalkStream,
+    fresh: Data | WalkStream,
+    fit_seconds: float = 0.0,
 ) -> tuple[PolicyFeatures, SfaAnalysis]:
-    """``fit_policy_features`` with an ``Experiment``'s feature and logging settings."""
+    """``fit_policy_features`` (of ``Data`` or ``WalkStream``s) with an ``Experiment``'s
+    feature and logging settings."""
     f = exp.features
     return fit_policy_features(
         stack,
@@ -278,12 +460,16 @@ def experiment_policy_features(
 
 
 def run_sfa_phase(exp: Any) -> tuple[PolicyFeatures, SfaAnalysis]:
-    """The whole SFA phase of an ``Experiment``: collect, fit, analyse."""
+    """The whole SFA phase of an ``Experiment``: collect (or stream), fit, analyse."""
     progress = exp.logging.progress
-    train = experiment_walk_data(exp, "collect", progress=progress)
+    if experiment_streams(exp):
+        walk: Callable[[Any, str], Data | WalkStream] = experiment_walk_stream
+    else:
+        walk = functools.partial(experiment_walk_data, progress=progress)
+    train = walk(exp, "collect")
     stack = make_stack(exp).to(exp.device)
     fit_seconds = fit_stack(stack, train, progress=progress)
-    fresh = experiment_walk_data(exp, "analysis", progress=progress)
+    fresh = walk(exp, "analysis")
     return experiment_policy_features(exp, stack, train, fresh, fit_seconds)
 
 
