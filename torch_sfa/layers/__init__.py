@@ -1,7 +1,10 @@
-"""Fit/forward layers: SFA, expansions, noise, whitening/PCA, FastICA, time frames."""
+"""Fit/forward layers: SFA, expansions, noise, whitening/PCA, FastICA, time frames, and the
+receptive fields of hierarchical SFA."""
 
 from .base import FitLayer, NotFittedError, is_fittable
 from .expansion import PolynomialExpansion, QuadraticExpansion
+from .field_sfa import FieldSFA
+from .fields import JoinFields, Switchboard
 from .ica import FastICA
 from .noise import Noise
 from .sfa import SFA
@@ -20,4 +23,7 @@ __all__ = [
     "PCA",
     "FastICA",
     "TimeFrames",
+    "Switchboard",
+    "JoinFields",
+    "FieldSFA",
 ]

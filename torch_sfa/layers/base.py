@@ -11,7 +11,7 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
-from .arguments import check_fraction, check_out_features
+from .arguments import check_choice, check_fraction, check_out_features
 from .data import SUPPORTED_DTYPES, as_sequences, check_data, check_starts, iter_chunks
 from .linalg import Projector
 
@@ -247,6 +247,13 @@ class ProjectionLayer(FitLayer):
         self.clip = bool(clip)
         self.rank_tol = check_fraction(name, "rank_tol", rank_tol)
         self._projector: tuple[tuple, Tensor, Tensor, Projector] | None = None  # _project
+
+    def _use_products(self, matmul_dtype: torch.dtype, deficit_shape: tuple[int, ...] = ()) -> None:
+        """Set ``matmul_dtype`` (the dtype of the chunk products, see `Moments`) and register
+        the ``rank_deficit`` buffer: the settings SFA, FieldSFA and Whitening share."""
+        name = type(self).__name__
+        self.matmul_dtype = check_choice(name, "matmul_dtype", matmul_dtype, SUPPORTED_DTYPES)
+        self.register_buffer("rank_deficit", torch.zeros(deficit_shape, dtype=torch.long))
 
     def _project(self, x: Tensor) -> Tensor:
         """(x - mean) @ projection in x's dtype, with the cast projection and bias cached

@@ -31,7 +31,8 @@ class Moments:
     @classmethod
     def around(cls, x2: Tensor, matmul_dtype: torch.dtype = torch.float64) -> Moments:
         """Empty moments shifted by the mean of x2 (M, D), the first chunk's samples."""
-        shift = x2.sum(0, dtype=torch.float64) / x2.shape[0]
+        total = column_sum(x2) if matmul_dtype != torch.float64 else x2.sum(0, dtype=torch.float64)
+        shift = total / x2.shape[0]
         d = x2.shape[1]
         scatter = torch.zeros(d, d, dtype=torch.float64, device=x2.device)
         return cls(shift, torch.zeros_like(shift), scatter, matmul_dtype)
@@ -46,7 +47,7 @@ class Moments:
     def add(self, xs: Tensor) -> None:
         """Add already shifted samples xs (M, D) (the scatter's upper triangle, see `gram`)."""
         self.n += xs.shape[0]
-        self.sum += xs.sum(0, dtype=torch.float64)
+        self.sum += column_sum(xs)
         add_gram(self.scatter, xs)
 
     def mean_cov(self) -> tuple[Tensor, Tensor]:
@@ -54,6 +55,15 @@ class Moments:
         m = self.sum / self.n
         cov = symmetric(self.scatter).div_(self.n).sub_(torch.outer(m, m))  # exactly symmetric
         return self.shift + m, cov
+
+
+def column_sum(xs: Tensor) -> Tensor:
+    """The float64 column sums of xs (M, D). A float32 xs (float32 products) is summed in
+    float32 and only the (D,) result converted: as accurate as its products, and without a
+    float64 copy of xs (which took most of the accumulation time on image data)."""
+    if xs.dtype == torch.float64:
+        return xs.sum(0)
+    return xs.sum(0).to(torch.float64)
 
 
 #: column strips of `add_gram`: wide enough for full-speed matrix products
@@ -256,9 +266,10 @@ def output_count(
 
 
 def fix_signs(projection: Tensor) -> Tensor:
-    """Flip columns so each column's largest-magnitude coefficient is positive."""
-    idx = projection.abs().argmax(0, keepdim=True)
-    sign = torch.sign(projection.gather(0, idx))
+    """Flip columns so each column's largest-magnitude coefficient is positive
+    (projection (..., D, K): per matrix of a batch)."""
+    idx = projection.abs().argmax(-2, keepdim=True)
+    sign = torch.sign(projection.gather(-2, idx))
     sign[sign == 0] = 1
     return projection * sign
 

@@ -7,13 +7,13 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from .arguments import check_choice
 from .base import FitStats, ProjectionLayer
-from .data import SUPPORTED_DTYPES
 from .linalg import Moments, Sphere, add_gram, fix_signs, output_count, slowest, symmetric
 
 #: time steps are processed in blocks of about this many elements (float64 copies)
 _BLOCK_ELEMENTS = 1 << 23
+#: above this many sequences per chunk, blocks hold whole sequences instead of time slices
+_MANY_SEQUENCES = 1024
 
 
 @dataclass
@@ -72,9 +72,7 @@ class SFA(ProjectionLayer):
         matmul_dtype: torch.dtype = torch.float64,
     ) -> None:
         super().__init__(out_features, clip=clip, rank_tol=rank_tol)
-        name = type(self).__name__
-        self.matmul_dtype = check_choice(name, "matmul_dtype", matmul_dtype, SUPPORTED_DTYPES)
-        self.register_buffer("rank_deficit", torch.zeros((), dtype=torch.long))
+        self._use_products(matmul_dtype)
 
     def _start_stats(self, x: Tensor) -> SFAStats:
         n, t, d = x.shape
@@ -82,6 +80,17 @@ class SFA(ProjectionLayer):
         return SFAStats(d, Moments.around(x.reshape(n * t, d), self.matmul_dtype), dscatter)
 
     def _accumulate(self, x: Tensor, starts: Tensor | None) -> None:
+        n, t, d = x.shape
+        if n > _MANY_SEQUENCES:
+            # e.g. receptive fields: whole sequences per block (contiguous, no overlaps)
+            rows = max(1, _BLOCK_ELEMENTS // max(1, t * d))
+            for i in range(0, n, rows):
+                s = None if starts is None else starts[i : i + rows]
+                self._accumulate_in_time(x[i : i + rows], s)
+        else:
+            self._accumulate_in_time(x, starts)
+
+    def _accumulate_in_time(self, x: Tensor, starts: Tensor | None) -> None:
         n, t, d = x.shape
         step = max(2, _BLOCK_ELEMENTS // max(1, n * d))  # bound the float64 copies
         for a in range(0, t, step):

@@ -7,9 +7,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from .arguments import check_choice
 from .base import FitStats, ProjectionLayer
-from .data import SUPPORTED_DTYPES
 from .linalg import Moments, fix_signs, output_count, whitener
 
 
@@ -38,9 +36,7 @@ class _CovarianceLayer(ProjectionLayer):
         matmul_dtype: torch.dtype = torch.float64,
     ) -> None:
         super().__init__(out_features, clip=clip, rank_tol=rank_tol)
-        name = type(self).__name__
-        self.matmul_dtype = check_choice(name, "matmul_dtype", matmul_dtype, SUPPORTED_DTYPES)
-        self.register_buffer("rank_deficit", torch.zeros((), dtype=torch.long))
+        self._use_products(matmul_dtype)
 
     def _start_stats(self, x: Tensor) -> CovarianceStats:
         moments = Moments.around(x.reshape(-1, x.shape[-1]), self.matmul_dtype)

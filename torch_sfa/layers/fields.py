@@ -1,0 +1,171 @@
+"""Receptive fields for hierarchical SFA: `Switchboard` cuts a grid into overlapping
+fields, `JoinFields` puts the fields' outputs back into one feature vector.
+
+Conventions, stated once:
+
+- A grid of ``(height, width, channels)`` cells travels flattened in the feature dim,
+  row-major with the channels last (cell (i, j) channel c at ``(i * width + j) * channels
+  + c``): a flattened frame of ``collect`` is the grid ``(H, W, 1)``.
+- `Switchboard` moves the fields into the leading dims: ``(..., T, H*W*C)`` becomes
+  ``(..., P, T, fh*fw*C)`` with P = rows x cols fields (row-major), each field's cells in
+  the same grid order. Time stays at dim -2 and features at dim -1, so every layer of
+  this library applies to all fields at once with one set of weights, its statistics
+  pooled over the positions (MDP's ``CloneLayer``): a field is one more independent
+  sequence. `torch_sfa.FieldSFA` keeps separate weights per field (MDP's ``Layer``).
+- `JoinFields` turns ``(..., P, T, K)`` back into ``(..., T, P*K)``: the grid
+  ``(rows, cols, K)`` of the next level.
+
+Field positions: along each axis, ``ceil((n - f) / s) + 1`` fields of size f start at
+``round(linspace(0, n - f, count))``. With ``(n - f) % s == 0`` these are the multiples
+of s (MDP's ``Rectangular2dSwitchboard``); otherwise the spacing is slightly below s and
+the last field is flush with the border, so every cell is covered for any grid size
+(MDP refuses such sizes).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import torch
+from torch import Tensor, nn
+
+from ..errors import ArgumentError
+from .data import check_float
+
+
+def _pair(owner: str, name: str, value: int | tuple[int, int]) -> tuple[int, int]:
+    pair = (value, value) if isinstance(value, int) else tuple(value)
+    if len(pair) != 2 or not all(isinstance(v, int) and not isinstance(v, bool) for v in pair):
+        raise ArgumentError(owner, name, value, "must be an int or a pair of ints")
+    if min(pair) < 1:
+        raise ArgumentError(owner, name, value, "must be >= 1")
+    return pair  # type: ignore[return-value]
+
+
+def _step(offsets: list[int]) -> int:
+    """The common spacing of evenly spaced offsets (1 for a single one), else 0."""
+    if len(offsets) == 1:
+        return 1
+    step = offsets[1] - offsets[0]
+    return step if all(b - a == step for a, b in itertools.pairwise(offsets)) else 0
+
+
+def field_offsets(n: int, field: int, stride: int) -> list[int]:
+    """Start offsets of the fields along an axis of n cells (see the module docstring)."""
+    count = math.ceil((n - field) / stride) + 1
+    if count == 1:
+        return [0]
+    return [round(i * (n - field) / (count - 1)) for i in range(count)]
+
+
+class Switchboard(nn.Module):
+    """Cut the grid ``in_grid = (height, width, channels)`` (flattened in the feature dim)
+    into overlapping ``field`` x ``field`` receptive fields spaced at most ``stride``
+    apart: ``(..., T, H*W*C)`` -> ``(..., P, T, fh*fw*C)``. ``channels_first=True`` reads
+    the input as ``(C, H, W)`` flattened (e.g. the two frames of a time frame); the fields
+    are channels-last either way.
+
+    Stateless and differentiable (strided views and one copy). ``out_grid`` is the (rows,
+    cols) grid of fields, ``field_features`` the width of one field. Episode starts
+    ``(..., T)`` become ``(..., P, T)`` (`transform_starts`, used by `torch_sfa.fit`).
+    """
+
+    def __init__(
+        self,
+        in_grid: tuple[int, int] | tuple[int, int, int],
+        field: int | tuple[int, int],
+        stride: int | tuple[int, int] | None = None,
+        *,
+        channels_first: bool = False,
+    ) -> None:
+        super().__init__()
+        self.channels_first = bool(channels_first)
+        name = type(self).__name__
+        grid = tuple(in_grid)
+        if len(grid) == 2:
+            grid = (*grid, 1)
+        if len(grid) != 3 or not all(isinstance(v, int) and v >= 1 for v in grid):
+            raise ArgumentError(
+                name, "in_grid", in_grid, "must be (height, width) or (height, width, channels)"
+            )
+        self.in_grid: tuple[int, int, int] = grid  # type: ignore[assignment]
+        self.field = _pair(name, "field", field)
+        self.stride = _pair(name, "stride", self.field if stride is None else stride)
+        h, w, c = self.in_grid
+        if self.field[0] > h or self.field[1] > w:
+            raise ArgumentError(name, "field", field, f"is larger than the grid {h}x{w} it cuts")
+        rows = field_offsets(h, self.field[0], self.stride[0])
+        cols = field_offsets(w, self.field[1], self.stride[1])
+        self.out_grid = (len(rows), len(cols))
+        self._offsets = (rows, cols)
+
+    @property
+    def in_features(self) -> int:
+        return math.prod(self.in_grid)
+
+    @property
+    def fields(self) -> int:
+        return self.out_grid[0] * self.out_grid[1]
+
+    @property
+    def field_features(self) -> int:
+        return self.field[0] * self.field[1] * self.in_grid[2]
+
+    def forward(self, x: Tensor) -> Tensor:
+        name = type(self).__name__
+        check_float(name, x)
+        if x.ndim < 2 or x.shape[-1] != self.in_features:
+            raise ValueError(
+                f"{name}: expected (..., T, {self.in_features}) input (the grid "
+                f"{self.in_grid} flattened), got shape {tuple(x.shape)}"
+            )
+        h, w, c = self.in_grid
+        (fh, fw), (rows, cols) = self.field, self._offsets
+        t = x.shape[-2]
+        # windows at every offset are a view (unfold); a regular grid of fields is a
+        # strided view of it, an irregular one one gather; then one copy into
+        # (L, rows, cols, T, fh, fw, C)
+        if self.channels_first:
+            v = x.reshape(-1, t, c, h, w).permute(0, 1, 3, 4, 2)
+        else:
+            v = x.reshape(-1, t, h, w, c)
+        step_r, step_c = _step(rows), _step(cols)
+        if step_r and step_c:
+            v = v.unfold(2, fh, step_r).unfold(3, fw, step_c)
+        else:
+            v = v.unfold(2, fh, 1).unfold(3, fw, 1)
+            r = torch.tensor(rows, device=x.device)
+            q = torch.tensor(cols, device=x.device)
+            v = v[:, :, r[:, None], q[None, :]]
+        v = v.permute(0, 2, 3, 1, 5, 6, 4)  # (L, rows, cols, T, fh, fw, C)
+        return v.reshape(*x.shape[:-2], self.fields, t, self.field_features)
+
+    def transform_starts(self, starts: Tensor) -> Tensor:
+        """Episode starts (..., T) of the input -> (..., P, T) of the fields."""
+        return starts.unsqueeze(-2).expand(*starts.shape[:-1], self.fields, starts.shape[-1])
+
+    def extra_repr(self) -> str:
+        return (
+            f"in_grid={self.in_grid}, field={self.field}, stride={self.stride}, "
+            f"out_grid={self.out_grid}" + (", channels_first=True" if self.channels_first else "")
+        )
+
+
+class JoinFields(nn.Module):
+    """``(..., P, T, K)`` -> ``(..., T, P*K)``: the fields' outputs as one feature vector,
+    field-major (the grid (rows, cols, K) of the next `Switchboard`). Stateless."""
+
+    def forward(self, x: Tensor) -> Tensor:
+        name = type(self).__name__
+        check_float(name, x)
+        if x.ndim < 3:
+            raise ValueError(
+                f"{name}: expected (..., P, T, K) input (fields, time, features), "
+                f"got shape {tuple(x.shape)}"
+            )
+        return x.movedim(-3, -2).flatten(-2)
+
+    def transform_starts(self, starts: Tensor) -> Tensor:
+        """Episode starts (..., P, T) of the fields -> (..., T) (the same for every field)."""
+        return starts[..., 0, :]
