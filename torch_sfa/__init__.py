@@ -18,7 +18,7 @@ from .layers import (
     Whitening,
     is_fittable,
 )
-from .stacks import pca_ica_stack, pca_stack, sfa_stack
+from .stacks import hsfa_stack, pca_ica_stack, pca_stack, sfa_stack
 
 __all__ = [
     "SFA",
@@ -42,4 +42,5 @@ __all__ = [
     "sfa_stack",
     "pca_stack",
     "pca_ica_stack",
+    "hsfa_stack",
 ]

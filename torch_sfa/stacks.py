@@ -1,4 +1,5 @@
-"""The thesis' layer stacks (section 3.2) and its PCA / PCA+ICA baselines (section 4.4).
+"""The thesis' layer stacks (section 3.2), its PCA / PCA+ICA baselines (section 4.4), and
+the hierarchical network for large frames (`hsfa_stack`, defined in `torch_sfa.hsfa`).
 
 Each factory checks its own arguments first, so a bad value raises `ArgumentError` with
 the factory as owner and the factory's argument name (the config key), not a layer's.
@@ -8,6 +9,7 @@ from __future__ import annotations
 
 from torch import nn
 
+from .hsfa import hsfa_stack
 from .layers import PCA, SFA, FastICA, Noise, PolynomialExpansion
 from .layers.arguments import (
     check_choice,
@@ -18,6 +20,8 @@ from .layers.arguments import (
 )
 from .layers.ica import FUNS
 from .layers.noise import Relative, relative_mode
+
+__all__ = ["sfa_stack", "pca_stack", "pca_ica_stack", "hsfa_stack"]
 
 #: Noise before the later layers: 1% of the input's RMS std (their inputs are unit-variance
 #: SFA outputs), the thesis' small noise that keeps covariances non-singular.

@@ -16,6 +16,7 @@ built by calling that type, the thin equivalent of ``instantiate`` for a flat no
 from __future__ import annotations
 
 import dataclasses
+import functools
 import inspect
 import math
 from pathlib import Path
@@ -151,8 +152,12 @@ def _instantiate_error(key: str, err: Exception) -> ConfigError:
     return ConfigError(key, None, str(err))
 
 
-def build_features(node: DictConfig, seed: int) -> Features:
-    """Feature settings and the stack factory; the stack is built once as a probe."""
+def build_features(
+    node: DictConfig, seed: int, frame_shape: tuple[int, ...] | None = None
+) -> Features:
+    """Feature settings and the stack factory; the stack is built once as a probe. A factory
+    taking ``image_shape`` (`hsfa_stack`) gets the task's ``frame_shape`` unless the config
+    sets it (a time frame's (2, H, W) with ``channels_first``)."""
     settings: FeaturesConfig = _to_object_features(node)
     stack = None
     if node.stack is not None:
@@ -164,7 +169,10 @@ def build_features(node: DictConfig, seed: int) -> Features:
         except InstantiationException as err:
             raise ConfigError("features.stack._target_", spec["_target_"], str(err)) from err
 
-        takes_seed = "seed" in inspect.signature(factory.func).parameters
+        arguments = inspect.signature(factory.func).parameters
+        takes_seed = "seed" in arguments
+        if "image_shape" in arguments and "image_shape" not in spec:
+            factory = _with_image_shape(factory, settings.source.value, frame_shape)
 
         def stack(s: int, factory: Any = factory) -> nn.Module:
             return factory(seed=s) if takes_seed else factory()
@@ -190,6 +198,18 @@ def build_features(node: DictConfig, seed: int) -> Features:
         rl_noise_std=float(settings.rl_noise_std),
         stack=stack,
     )
+
+
+def _with_image_shape(factory: Any, source: str, frame_shape: tuple[int, ...] | None) -> Any:
+    """``factory`` with the task's frame shape as ``image_shape`` (receptive fields cut
+    frames, so the stack must read them)."""
+    if source != "frames" or frame_shape is None:
+        why = "must be frames: this features.stack cuts the frames into receptive fields"
+        raise ConfigError("features.source", source, why)
+    extra: dict[str, Any] = {"image_shape": tuple(frame_shape)}
+    if len(frame_shape) == 3:  # (2, H, W): the time frame, channels first
+        extra["channels_first"] = True
+    return functools.partial(factory, **extra)
 
 
 def _to_object_features(node: DictConfig) -> FeaturesConfig:
@@ -263,7 +283,7 @@ def build(cfg: DictConfig) -> Experiment:
     rl = _to_object(cfg.rl, "rl")
     logging_cfg = _to_object(cfg.logging, "logging")
     task = build_task(cfg.task)
-    features = build_features(cfg.features, seed)
+    features = build_features(cfg.features, seed, task.frame_shape)
     optimizer, optimizer_name = build_optimizer(cfg.optimizer, rl.runs, seed)
     if features.stack is None and isinstance(features.k, int):
         width = (

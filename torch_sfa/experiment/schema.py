@@ -59,6 +59,8 @@ def _keyword_fields(fn: Any, exclude: tuple[str, ...]) -> list[tuple[str, Any, A
         if typing.get_origin(hint) in (typing.Union, types.UnionType):
             args = [a for a in typing.get_args(hint) if a is not type(None)]
             hint = args[0] if len(args) == 1 and args[0] in (int, float, bool, str) else Any
+        elif typing.get_origin(hint) is not None:  # Sequence[int] etc.: the callee checks it
+            hint = Any
         kind = Any if hint is Any else Optional[hint]  # noqa: UP045 (a runtime type)
         fields.append((p.name, kind, field(default=None)))
     return fields
@@ -320,7 +322,7 @@ def stack_factories() -> tuple[Any, ...]:
     one factory here and one ``conf/features/*.yaml``."""
     from torch_sfa import stacks
 
-    return (stacks.sfa_stack, stacks.pca_stack, stacks.pca_ica_stack)
+    return (stacks.sfa_stack, stacks.pca_stack, stacks.pca_ica_stack, stacks.hsfa_stack)
 
 
 def register_configs() -> None:

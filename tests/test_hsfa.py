@@ -1,0 +1,94 @@
+"""hsfa_plan / hsfa_stack: the levels for each image size, the network's shapes, seeds and
+errors, and the whole system through the config (``features=hsfa``)."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+import torch_sfa as ts
+from torch_sfa.errors import ArgumentError
+from torch_sfa.hsfa import hsfa_plan
+
+
+@pytest.mark.parametrize(("size", "levels"), [(10, 1), (20, 1), (50, 2), (100, 3), (200, 4)])
+def test_plan_levels_grow_with_log_size(size, levels):
+    plan = hsfa_plan((size, size))
+    assert len(plan) == levels
+    assert max(plan[-1].out_grid[:2]) <= 4
+    for below, above in zip(plan, plan[1:], strict=False):
+        assert above.in_grid == below.out_grid  # each level reads the grid below
+    assert plan[0].in_grid == (size, size, 1)
+
+
+def test_plan_features_per_level_and_rectangles():
+    plan = hsfa_plan((160, 210, 3), features=[[4, 6], [8, 12]])
+    assert [(lv.reduce, lv.out) for lv in plan] == [(4, 6)] + [(8, 12)] * (len(plan) - 1)
+    assert plan[0].in_grid == (160, 210, 3)
+    assert plan[1].in_grid[2] == 6
+
+
+def small_pong(size: int, frames: int = 2000, envs: int = 8):
+    from torch_sfa.envs import Pong, collect
+
+    env = Pong(num_envs=envs, image_size=size, seed=0)
+    return collect(env, frames // envs, seed=0)
+
+
+def test_stack_shapes_seeds_and_single_frames():
+    data = small_pong(20)
+    a = ts.fit(ts.hsfa_stack((20, 20), seed=3, field=6, stride=3), data.frames)
+    b = ts.fit(ts.hsfa_stack((20, 20), seed=3, field=6, stride=3), data.frames)
+    with torch.no_grad():
+        y = a(data.frames)
+        assert y.shape == (8, 250, 32)
+        assert torch.equal(y, b(data.frames))  # same seed, same fit
+        frames = data.frames[:, 7]  # (B, D): one frame per env, as a rollout feeds them
+        torch.testing.assert_close(a(frames), y[:, 7], rtol=1e-4, atol=1e-4)
+    eta = ts.slowness(y, episode_starts=data.episode_starts)[1]
+    assert float(eta[:4].max()) < float(eta[-4:].min())  # slowest first
+
+
+def test_separate_weights_and_time_frames():
+    data = small_pong(12, frames=1200)
+    stack = ts.hsfa_stack((12, 12), seed=0, field=6, stride=3, shared=False, out_features=8)
+    assert any(isinstance(m, ts.FieldSFA) for m in stack)
+    assert ts.fit(stack, data.frames)(data.frames).shape == (8, 150, 8)
+    pair = torch.cat([data.frames[:, :-1], data.frames[:, 1:]], -1)  # (2, H, W) time frames
+    tf = ts.hsfa_stack((2, 12, 12), seed=0, field=6, stride=3, channels_first=True)
+    assert ts.fit(tf, pair)(pair).shape == (8, 149, 32)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"features": [[8]]}, "features"),
+        ({"features": []}, "features"),
+        ({"field": 0}, "field"),
+        ({"top_layers": 0}, "top_layers"),
+        ({"matmul_dtype": "float16"}, "matmul_dtype"),
+        ({"input_noise_std": -1.0}, "input_noise_std"),
+        ({"channels_first": True}, "image_shape"),
+    ],
+)
+def test_argument_errors_name_the_argument(kwargs, name):
+    with pytest.raises(ArgumentError) as err:
+        ts.hsfa_stack((20, 20), **kwargs)
+    assert err.value.owner == "hsfa_stack" and err.value.name == name
+
+
+def test_config_builds_hsfa_from_the_task_frame_shape():
+    from results.pipeline import experiment
+
+    from torch_sfa.errors import ConfigError
+    from torch_sfa.experiment.sfa_phase import make_stack
+
+    exp = experiment("task=pong", "task.image_size=30", "features=hsfa")
+    stack = make_stack(exp)
+    assert isinstance(stack[1], ts.Switchboard) and stack[1].in_grid == (30, 30, 1)
+    exp = experiment("task=pong", "task.image_size=30", "task.time_frame=true", "features=hsfa")
+    assert make_stack(exp)[1].channels_first
+    with pytest.raises(ConfigError, match="features.source"):
+        experiment("task=pong", "features=hsfa", "features.source=driving_force")
+    with pytest.raises(ConfigError, match="features.stack.features"):
+        experiment("task=pong", "features=hsfa", "features.stack.features=[[8]]")

@@ -1,0 +1,186 @@
+"""Hierarchical SFA (Wiskott & Sejnowski 2002; Franzius, Sprekeler & Wiskott 2007): the
+standard network for frames too large for flat SFA, `hsfa_stack`, and its plan.
+
+A level cuts its input grid into overlapping receptive fields (`Switchboard`) and runs
+the thesis block Noise -> SFA -> Noise -> PolynomialExpansion -> SFA in every field, one
+set of weights for all fields (statistics pooled over positions) or separate weights
+(`FieldSFA`); `JoinFields` makes the fields' outputs the grid of the next level. Levels
+are added until the grid has at most ``top_grid`` cells per side; a flat thesis stack on
+the last grid gives the ``out_features`` slow features. The plan (`hsfa_plan`) is a pure
+function of the image shape and the settings, so benchmarks can build the same network
+elsewhere (MDP's hinet).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from .errors import ArgumentError
+from .layers import SFA, FieldSFA, JoinFields, Noise, PolynomialExpansion, Switchboard
+from .layers.arguments import check_int, check_nonnegative, check_seed
+from .layers.fields import field_offsets
+
+
+@dataclass(frozen=True)
+class HsfaLevel:
+    """One level: ``field`` x ``field`` cells of ``in_grid`` spaced at most ``stride``,
+    reduced to ``reduce`` linear slow features, expanded, then ``out`` slow features."""
+
+    in_grid: tuple[int, int, int]
+    field: tuple[int, int]
+    stride: int
+    reduce: int
+    out: int
+
+    @property
+    def out_grid(self) -> tuple[int, int, int]:
+        (h, w, _), (fh, fw), s = self.in_grid, self.field, self.stride
+        return (len(field_offsets(h, fh, s)), len(field_offsets(w, fw, s)), self.out)
+
+
+#: (reduce, out) slow features per field at levels 1, 2, 3 and above
+LEVEL_FEATURES: tuple[tuple[int, int], ...] = ((8, 8), (16, 16), (32, 32))
+
+
+def _features_of(owner: str, features: Sequence[Sequence[int]]) -> list[tuple[int, int]]:
+    out = []
+    for pair in features:
+        pair = tuple(pair)
+        if len(pair) != 2:
+            raise ArgumentError(owner, "features", features, "must be [reduce, out] pairs")
+        out.append((check_int(owner, "features", pair[0]), check_int(owner, "features", pair[1])))
+    if not out:
+        raise ArgumentError(owner, "features", features, "must hold at least one pair")
+    return out
+
+
+def hsfa_plan(
+    image_shape: Sequence[int],
+    *,
+    field: int = 10,
+    stride: int = 5,
+    level_field: int = 4,
+    level_stride: int = 2,
+    features: Sequence[Sequence[int]] = LEVEL_FEATURES,
+    top_grid: int = 4,
+) -> list[HsfaLevel]:
+    """The levels of `hsfa_stack` for frames of ``image_shape`` ((H, W) or (H, W, C)).
+
+    Level 1: ``field``-pixel fields at ``stride``; higher levels: ``level_field`` cells at
+    ``level_stride``, until both sides of the grid are <= ``top_grid``. Level i gets the
+    (reduce, out) pair ``features[i]`` (the last pair repeats). Each level shrinks the grid
+    by about the stride, so the number of levels grows with log(image side) and the fit
+    cost about with the pixel count (docs/results.md). A side no larger than the field
+    gets a single field.
+    """
+    owner = "hsfa_stack"
+    shape = tuple(image_shape)
+    grid = (*shape, 1) if len(shape) == 2 else shape
+    if len(grid) != 3 or not all(isinstance(v, int) and v >= 1 for v in grid):
+        raise ArgumentError(owner, "image_shape", image_shape, "must be (H, W) or (H, W, C)")
+    dims = _features_of(owner, features)
+    top_grid = check_int(owner, "top_grid", top_grid)
+    f, s = check_int(owner, "field", field), check_int(owner, "stride", stride)
+    level_field = check_int(owner, "level_field", level_field)
+    level_stride = check_int(owner, "level_stride", level_stride)
+    levels: list[HsfaLevel] = []
+    while True:
+        reduce, out = dims[min(len(levels), len(dims) - 1)]
+        size = (min(f, grid[0]), min(f, grid[1]))
+        level = HsfaLevel(grid, size, s, reduce, out)  # type: ignore[arg-type]
+        levels.append(level)
+        grid = level.out_grid
+        if max(grid[0], grid[1]) <= top_grid:
+            return levels
+        f, s = level_field, level_stride
+
+
+def hsfa_stack(
+    image_shape: Sequence[int],
+    *,
+    seed: int | None = None,
+    out_features: int = 32,
+    field: int = 10,
+    stride: int = 5,
+    level_field: int = 4,
+    level_stride: int = 2,
+    features: Sequence[Sequence[int]] = LEVEL_FEATURES,
+    top_grid: int = 4,
+    top_layers: int = 2,
+    degree: int = 2,
+    input_noise_std: float = 0.05,
+    noise_std: float = 0.01,
+    shared: bool = True,
+    channels_first: bool = False,
+    matmul_dtype: str = "float32",
+) -> nn.Sequential:
+    """The hierarchical SFA network for flat ``(..., T, H*W*C)`` frames of ``image_shape``
+    ((H, W), or (H, W, C); ``channels_first=True``: (C, H, W), as a time frame gives):
+    the levels of `hsfa_plan`, each Noise -> Switchboard -> SFA(reduce) -> Noise ->
+    PolynomialExpansion(degree) -> SFA(out) -> JoinFields, then a flat top Noise ->
+    SFA(out_features) -> [Noise -> PolynomialExpansion -> SFA(out_features)] x
+    (top_layers - 1), giving ``(..., T, out_features)``.
+
+    Noise (``relative="feature"``): ``input_noise_std`` x the RMS pixel std on the frames,
+    ``noise_std`` x the RMS std (1% of the unit-variance SFA outputs) before every later
+    switchboard and expansion; with a seed, the i-th Noise uses seed + i. Every SFA keeps
+    at most its count (``clip=True``). ``shared=False`` fits separate weights per field
+    (`FieldSFA`) instead of one set pooled over positions. ``matmul_dtype`` is the dtype of
+    the SFAs' chunk products ("float32": about half the fit time, see `SFA`).
+    """
+    owner = "hsfa_stack"
+    seed = check_seed(owner, "seed", seed)
+    out_features = check_int(owner, "out_features", out_features)
+    top_layers = check_int(owner, "top_layers", top_layers)
+    degree = check_int(owner, "degree", degree)
+    input_noise_std = check_nonnegative(owner, "input_noise_std", input_noise_std)
+    noise_std = check_nonnegative(owner, "noise_std", noise_std)
+    dtype = {"float32": torch.float32, "float64": torch.float64}.get(str(matmul_dtype))
+    if dtype is None:
+        raise ArgumentError(owner, "matmul_dtype", matmul_dtype, "must be float32 or float64")
+    shape = tuple(image_shape)
+    if channels_first:
+        if len(shape) != 3:
+            raise ArgumentError(owner, "image_shape", image_shape, "must be (C, H, W) here")
+        shape = (shape[1], shape[2], shape[0])
+    plan = hsfa_plan(
+        shape,
+        field=field,
+        stride=stride,
+        level_field=level_field,
+        level_stride=level_stride,
+        features=features,
+        top_grid=top_grid,
+    )
+    count = iter(range(1 << 30))
+
+    def noise(std: float) -> Noise:
+        i = next(count)
+        return Noise(std, relative="feature", seed=None if seed is None else seed + i)
+
+    def sfa(k: int, fields: bool = True) -> nn.Module:
+        if fields and not shared:
+            return FieldSFA(k, clip=True, matmul_dtype=dtype)
+        return SFA(k, clip=True, matmul_dtype=dtype)
+
+    mods: list[nn.Module] = []
+    for i, level in enumerate(plan):
+        mods += [
+            noise(input_noise_std if i == 0 else noise_std),
+            Switchboard(
+                level.in_grid, level.field, level.stride, channels_first=channels_first and i == 0
+            ),
+            sfa(level.reduce),
+            noise(noise_std),
+            PolynomialExpansion(degree),
+            sfa(level.out),
+            JoinFields(),
+        ]
+    mods += [noise(noise_std), sfa(out_features, fields=False)]
+    for _ in range(top_layers - 1):
+        mods += [noise(noise_std), PolynomialExpansion(degree), sfa(out_features, fields=False)]
+    return nn.Sequential(*mods)
