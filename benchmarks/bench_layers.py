@@ -29,16 +29,16 @@ import argparse
 import os
 import resource
 import statistics
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before torch starts OpenMP
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # its helper _mdp
 
 import torch  # noqa: E402
+from _mdp import run_mdp  # noqa: E402
 
 from torch_sfa import SFA, fit, is_fittable, sfa_stack  # noqa: E402
 
@@ -148,7 +148,7 @@ MDP_SCRIPT = """
 import sys, time
 import numpy as np
 import mdp
-x = np.load(sys.argv[1]).astype("float64")
+x = np.load(sys.argv[1] + "/frames.npy").astype("float64")
 chunk, in_std, std = int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])
 def noise(s):
     return mdp.nodes.NoiseNode(noise_args=(0, s))
@@ -169,18 +169,8 @@ def mdp_fit_seconds(python: str, frames: torch.Tensor, chunk: int) -> float:
 
     x = frames.cpu().numpy()
     in_std = 0.005 * float(np.sqrt(x.var(0).sum()))  # Noise(relative="total") on the frames
-    with tempfile.TemporaryDirectory() as tmp:
-        path = os.path.join(tmp, "frames.npy")
-        np.save(path, x)
-        out = subprocess.run(
-            [python, "-c", MDP_SCRIPT, path, str(chunk), str(in_std), "0.01"],
-            capture_output=True,
-            text=True,
-            env={**os.environ, "OMP_NUM_THREADS": str(torch.get_num_threads())},
-        )
-    if out.returncode != 0:
-        raise RuntimeError(f"the MDP fit failed:\n{out.stderr[-2000:]}")
-    return float(out.stdout.strip().splitlines()[-1])
+    out, _ = run_mdp(python, MDP_SCRIPT, {"frames": x}, [chunk, in_std, "0.01"])
+    return float(out.strip().splitlines()[-1])
 
 
 def forward_throughput(device: torch.device, reps: int) -> float:

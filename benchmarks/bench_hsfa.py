@@ -1,0 +1,290 @@
+"""Hierarchical SFA (`torch_sfa.hsfa_stack`): forward speed, and fit, speed and quality
+beside MDP 3.6's hinet network of the same plan on the same Pong frames.
+
+    python benchmarks/bench_hsfa.py [--device cpu|cuda] [--threads N]
+    python benchmarks/bench_hsfa.py --mdp-python /tmp/mdp-venv/bin/python
+
+    # MDP 3.6 needs numpy < 1.24, hence its own venv (never a dependency of the package):
+    python3 -m venv /tmp/mdp-venv
+    /tmp/mdp-venv/bin/pip install numpy==1.23.5 'scipy<1.12' mdp==3.6
+
+1. Forward speed: frames/s of an hsfa_stack fitted on ``--fit-frames`` Pong frames (the
+   speed does not depend on the fit), eval mode under ``torch.inference_mode``, median of
+   ``--repeats``, per ``--sizes`` side, on ``(--batch, D)`` flat frames and on the rollout
+   batch ``(100, D)`` (100 single frames), with all torch threads and with ``--threads``.
+2. Beside MDP (``--compare-size``, default 100x100): ``--envs`` x ``--steps`` training frames
+   (tag "collect") and ``--test-steps`` held-out frames per env (tag "analysis") of
+   ``train.py task=pong``. Ours: hsfa_stack; MDP: per level of `hsfa_plan` a
+   ``Rectangular2dSwitchboard`` and a ``CloneLayer`` of a ``FlowNode`` (noise, SFANode
+   (reduce), noise, QuadraticExpansionNode, SFANode(out)), then the flat top. MDP's fields
+   must tile the grid exactly, hence ``SETTINGS`` (10 px fields at 5, then 3 cells at 2:
+   100 -> 19 -> 9 -> 4). Our noise is relative; MDP's NormalNoiseNode gets the same
+   absolute std (``input_noise_std`` x the RMS pixel std of the training frames, then
+   ``noise_std``: the later inputs are unit-variance SFA outputs) and is made the identity
+   after training (MDP adds noise in execute too; ours is off in eval mode). MDP's SFANodes
+   use ``rank_deficit_method="auto"`` (its PCA solver: some field covariances are rank
+   deficient). Each env's sequence is one chunk on both sides; episode restarts inside a
+   sequence are ignored on both sides. The fields' contents of the two switchboards are
+   checked equal first (`switchboard_check`). Printed: fit seconds, forward frames/s on
+   the held-out frames and the best |corr| of the 8 slowest outputs with ball_x, ball_y and
+   paddle_y on them, both sides, measured in one run. Without ``--mdp-python`` only our
+   column is printed.
+
+OMP_WAIT_POLICY defaults to PASSIVE (see bench_layers.py).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import sys
+import tempfile
+from collections.abc import Callable, Sequence
+from dataclasses import asdict
+from pathlib import Path
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before torch starts OpenMP
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # bench_layers, _mdp
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+from _mdp import run_mdp  # noqa: E402
+from bench_layers import timed  # noqa: E402
+from hydra import compose, initialize_config_dir  # noqa: E402
+
+import torch_sfa as ts  # noqa: E402
+from torch_sfa.experiment import build  # noqa: E402
+from torch_sfa.experiment.sfa_phase import Data, experiment_walk_data  # noqa: E402
+from torch_sfa.hsfa import hsfa_plan  # noqa: E402
+from torch_sfa.layers.fields import Switchboard  # noqa: E402
+
+CONF = Path(__file__).resolve().parents[1] / "conf"
+#: hsfa settings whose fields tile the grid exactly (MDP's switchboard needs it) at 100x100
+SETTINGS = {"field": 10, "stride": 5, "level_field": 3, "level_stride": 2}
+NOISE = {"input_noise_std": 0.05, "noise_std": 0.01}  # hsfa_stack's defaults, said here
+FORCES = ("ball_x", "ball_y", "paddle_y")
+SLOWEST = 8
+
+
+def pong(size: int, envs: int, frames: int, tag: str, seed: int = 0) -> Data:
+    """``frames`` random-walk frames of ``train.py task=pong task.image_size=size`` from
+    ``envs`` envs, tag "collect" (training) or "analysis" (held out), as a run draws them."""
+    overrides = ["task=pong", f"task.image_size={size}", f"collect.envs={envs}", f"seed={seed}"]
+    overrides.append(f"paths.output_dir={tempfile.gettempdir()}")  # nothing is written
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        cfg = compose("config", overrides=overrides)
+    return experiment_walk_data(build(cfg), tag, frames)
+
+
+def stack(size: int, device: torch.device) -> torch.nn.Sequential:
+    """The benchmarked hsfa_stack for size x size frames (seed 0, SETTINGS)."""
+    return ts.hsfa_stack((size, size), seed=0, **SETTINGS, **NOISE).to(device)
+
+
+def median_seconds(device: torch.device, f: Callable[[], object], repeats: int) -> float:
+    """Median seconds of ``repeats`` calls of f() after one warm-up call."""
+    f()
+    return statistics.median(timed(device, f) for _ in range(repeats))
+
+
+def forward_fps(model: torch.nn.Module, x: torch.Tensor, repeats: int) -> float:
+    """Frames/s of the eval-mode forward of ``x`` (..., D), median of ``repeats``."""
+    model.eval()
+    with torch.inference_mode():
+        t = median_seconds(x.device, lambda: model(x), repeats)
+    return math.prod(x.shape[:-1]) / t
+
+
+def speed_rows(args: argparse.Namespace, device: torch.device) -> list[list[str]]:
+    """Table rows (size, threads, batch, frames/s) of the forward of fitted stacks."""
+    rows = []
+    default = torch.get_num_threads()
+    threads = sorted({default, args.threads or default}) if device.type == "cpu" else [default]
+    for size in args.sizes:
+        train = pong(size, 10, args.fit_frames, "collect").inputs.to(device)
+        model = ts.fit(stack(size, device), train)
+        test = pong(size, 10, max(args.batch, 100), "analysis").inputs.to(device)
+        flat = test.reshape(-1, test.shape[-1])
+        for n in threads:
+            torch.set_num_threads(n)
+            for batch in (args.batch, 100):
+                fps = forward_fps(model, flat[:batch], args.repeats)
+                name = f"{batch} x {size * size}" + (" (rollout)" if batch == 100 else "")
+                rows.append([f"{size}x{size}", str(n), name, f"{fps:,.0f}"])
+        torch.set_num_threads(default)
+        del train, test, flat, model
+    return rows
+
+
+SWITCHBOARD_SCRIPT = """
+import json, sys
+import numpy as np
+import mdp
+(h, w, c), (fh, fw), (sh, sw) = json.loads(sys.argv[2])
+sb = mdp.hinet.Rectangular2dSwitchboard(
+    in_channels_xy=(w, h), field_channels_xy=(fw, fh), field_spacing_xy=(sw, sh),
+    in_channel_dim=c)
+x = np.arange(h * w * c, dtype="float64")[None]
+np.save(sys.argv[1] + "/fields.npy", sb.execute(x).reshape(sb.output_channels, -1))
+"""
+
+
+def switchboard_check(python: str) -> str:
+    """Whether MDP's Rectangular2dSwitchboard(in_channels_xy=(W, H), in_channel_dim=C) cuts
+    the same fields as our Switchboard((H, W, C)) from a (H, W, C) channels-last frame:
+    field i the same pixels (as a set), on a 7x9x2 grid with 3x5 fields at strides 2, 4."""
+    grid, field, stride = (7, 9, 2), (3, 5), (2, 4)
+    ours = Switchboard(grid, field, stride)(torch.arange(126, dtype=torch.float64)[None])
+    ours = ours[:, 0].numpy()
+    _, out = run_mdp(
+        python, SWITCHBOARD_SCRIPT, {}, [json.dumps([grid, field, stride])], ["fields"]
+    )
+    mdp = out["fields"]
+    if mdp.shape != ours.shape or not (np.sort(mdp, 1) == np.sort(ours, 1)).all():
+        raise AssertionError(f"MDP's switchboard cuts other fields:\n{mdp}\nours:\n{ours}")
+    order = "same order" if (mdp == ours).all() else "other order inside a field"
+    return f"same {len(ours)} fields of {ours.shape[1]} values, {order}"
+
+
+MDP_SCRIPT = """
+import json, sys, time
+import numpy as np
+import mdp
+folder, cfg = sys.argv[1], json.loads(sys.argv[2])
+np.random.seed(0)
+train = np.load(folder + "/train.npy").astype("float64")  # (envs, T, D): a chunk per env
+test = np.load(folder + "/test.npy").astype("float64")
+noise = lambda std, d=None: mdp.nodes.NormalNoiseNode(noise_args=(0, std), input_dim=d)
+sfa = lambda k: mdp.nodes.SFANode(output_dim=k, rank_deficit_method="auto")
+quad = mdp.nodes.QuadraticExpansionNode
+nodes, std = [], cfg["input_std"]
+for lv in cfg["levels"]:
+    (h, w, c), (fh, fw), s = lv["in_grid"], lv["field"], lv["stride"]
+    sb = mdp.hinet.Rectangular2dSwitchboard(
+        in_channels_xy=(w, h), field_channels_xy=(fw, fh), field_spacing_xy=(s, s),
+        in_channel_dim=c)
+    block = [noise(std, fh * fw * c), sfa(lv["reduce"]), noise(cfg["std"]), quad(), sfa(lv["out"])]
+    nodes += [sb, mdp.hinet.CloneLayer(mdp.hinet.FlowNode(mdp.Flow(block)), sb.output_channels)]
+    std = cfg["std"]
+nodes += [noise(std), sfa(cfg["out"])]
+for _ in range(cfg["top_layers"] - 1):
+    nodes += [noise(std), quad(), sfa(cfg["out"])]
+flow = mdp.Flow(nodes)
+t0 = time.perf_counter()
+flow.train([list(train)] * len(nodes))
+fit = time.perf_counter() - t0
+mdp.nodes.NormalNoiseNode._execute = lambda self, x: x  # eval mode: no noise
+times = []
+for _ in range(cfg["repeats"]):
+    t0 = time.perf_counter()
+    y = flow.execute(test)
+    times.append(time.perf_counter() - t0)
+np.save(folder + "/out.npy", y)
+print(json.dumps({"fit": fit, "forward": sorted(times)[len(times) // 2]}))
+"""
+
+
+def best_corr(y: torch.Tensor, force: torch.Tensor) -> list[float]:
+    """Best |corr| of the SLOWEST first outputs of y (N, K) with each of FORCES (N, 5)."""
+    _, corr = ts.best_correlations(y[:, :SLOWEST].double(), force.double())
+    names = ("ball_x", "ball_y", "dir_x", "dir_y", "paddle_y")
+    return [abs(float(corr[names.index(f)])) for f in FORCES]
+
+
+def compare(args: argparse.Namespace, device: torch.device) -> tuple[list[list[str]], str]:
+    """Table rows (quantity, ours, MDP, ratio) of the MDP comparison, and the plan said."""
+    size = args.compare_size
+    train = pong(size, args.envs, args.envs * args.steps, "collect")
+    test = pong(size, args.envs, args.envs * args.test_steps, "analysis")
+    plan = hsfa_plan((size, size), **SETTINGS)
+    for lv in plan:
+        (h, w, _), (fh, fw), s = lv.in_grid, lv.field, lv.stride
+        if (h - fh) % s or (w - fw) % s:
+            raise SystemExit(f"--compare-size {size}: the fields of {lv} do not tile its grid")
+    x, xt = train.inputs.to(device), test.inputs.reshape(-1, test.inputs.shape[-1])
+    force = test.driving_force.reshape(-1, test.driving_force.shape[-1])
+    model = stack(size, device)
+    t_fit = timed(device, lambda: ts.fit(model, x))
+    fps = forward_fps(model, xt.to(device), args.repeats)
+    with torch.inference_mode():
+        ours_corr = best_corr(model(xt.to(device)).cpu(), force)
+    said = " -> ".join(f"{lv.in_grid[0]}" for lv in plan) + f" -> {plan[-1].out_grid[0]}"
+    cells = [[f"{t_fit:.2f}"], [f"{fps:,.0f}"], *[[f"{c:.3f}"] for c in ours_corr]]
+    if args.mdp_python:
+        cfg = {
+            "levels": [asdict(lv) for lv in plan],
+            "input_std": NOISE["input_noise_std"] * float(x.var((0, 1)).mean().sqrt()),
+            "std": NOISE["noise_std"],
+            "out": 32,
+            "top_layers": 2,
+            "repeats": args.mdp_repeats,
+        }
+        del x, model  # memory for MDP
+        inputs = {"train": train.inputs.numpy(), "test": xt.numpy()}
+        out, arrays = run_mdp(args.mdp_python, MDP_SCRIPT, inputs, [json.dumps(cfg)], ["out"])
+        res = json.loads(out.strip().splitlines()[-1])
+        mdp_fps = len(xt) / res["forward"]
+        mdp_corr = best_corr(torch.from_numpy(arrays["out"]), force)
+        ratios = [res["fit"] / t_fit, fps / mdp_fps] + [
+            c / m for c, m in zip(ours_corr, mdp_corr, strict=True)
+        ]
+        mdp_cells = [f"{res['fit']:.2f}", f"{mdp_fps:,.0f}", *[f"{c:.3f}" for c in mdp_corr]]
+        for row, m, r in zip(cells, mdp_cells, ratios, strict=True):
+            row += [m, f"{r:.2f}"]
+    names = ["fit s", "forward frames/s", *[f"best abs corr {f} (8 slowest)" for f in FORCES]]
+    return [[n, *c] for n, c in zip(names, cells, strict=True)], said
+
+
+def table(head: Sequence[str], rows: list[list[str]]) -> str:
+    """A markdown table."""
+    lines = [head, ["---"] * len(head), *rows]
+    return "\n".join("| " + " | ".join(r) + " |" for r in lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    p.add_argument("--threads", type=int, default=None, help="also time with N torch threads")
+    p.add_argument("--sizes", default="100,200", help="image sides of the speed table ('' none)")
+    p.add_argument("--fit-frames", type=int, default=1000, help="frames the speed stacks fit")
+    p.add_argument("--batch", type=int, default=1000, help="flat frames per forward batch")
+    p.add_argument("--repeats", type=int, default=5, help="forward timings (median)")
+    p.add_argument("--compare-size", type=int, default=100, help="0: no comparison")
+    p.add_argument("--envs", type=int, default=20)
+    p.add_argument("--steps", type=int, default=500, help="training frames per env")
+    p.add_argument("--test-steps", type=int, default=200, help="held-out frames per env")
+    p.add_argument("--mdp-python", default=None, help="an interpreter with MDP 3.6")
+    p.add_argument("--mdp-repeats", type=int, default=3, help="MDP forward timings (median)")
+    args = p.parse_args(argv)
+    args.sizes = [int(s) for s in args.sizes.split(",") if s]
+    device = torch.device(args.device)
+    load = Path("/proc/loadavg").read_text().split()[0] if Path("/proc/loadavg").exists() else "?"
+    print(
+        f"load={load} device={device} threads={torch.get_num_threads()} "
+        f"settings={SETTINGS | NOISE} (hsfa_stack defaults otherwise)"
+    )
+    if args.sizes:
+        rows = speed_rows(args, device)
+        print(
+            f"\nforward of hsfa_stack fitted on {args.fit_frames} frames, median of {args.repeats}:"
+        )
+        print(table(["frames", "threads", "batch (frames x pixels)", "frames/s"], rows))
+    if args.compare_size:
+        if args.mdp_python:
+            print(f"\nswitchboards: {switchboard_check(args.mdp_python)}")
+        rows, said = compare(args, device)
+        head = ["Pong", "torch_sfa"] + (["MDP 3.6", "ratio"] if args.mdp_python else [])
+        print(
+            f"\n{args.compare_size}x{args.compare_size} Pong, grid {said}, {args.envs} x "
+            f"{args.steps} training frames, {args.envs} x {args.test_steps} held out "
+            f"(ratio: MDP/ours for seconds, ours/MDP otherwise):"
+        )
+        print(table(head, rows))
+
+
+if __name__ == "__main__":
+    main()
