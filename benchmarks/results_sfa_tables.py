@@ -3,8 +3,9 @@
 The SFA phase of ``train.py``, size by size, through the library: compose the real config
 (``conf/``, the task's defaults, every option below an override of it), ``build`` it, and
 run the pieces of ``sfa_phase.run_sfa_phase``: ``experiment_walk_data`` (training data, tag
-"collect"; fresh data, tag "analysis") -> ``fit_stack`` -> ``experiment_policy_features``. So ``--seed 0`` measures what ``python train.py
-task=pong seed=0`` measures in its SFA phase. Per size it prints the best |corr| of an
+"collect"; fresh data, tag "analysis") -> ``fit_stack`` -> ``experiment_policy_features``.
+So ``--seed 0`` measures what ``python train.py task=pong seed=0`` measures in its SFA
+phase. Per size it prints the best |corr| of an
 output with each driving-force component on the fresh data (the feature index is the
 slowness rank, 0 = slowest), eta (Wiskott & Sejnowski 2002) of the inputs, the driving
 force and the outputs on the training data, and how many outputs are slower than the

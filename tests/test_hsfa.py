@@ -92,3 +92,24 @@ def test_config_builds_hsfa_from_the_task_frame_shape():
         experiment("task=pong", "features=hsfa", "features.source=driving_force")
     with pytest.raises(ConfigError, match="features.stack.features"):
         experiment("task=pong", "features=hsfa", "features.stack.features=[[8]]")
+
+
+def test_fused_forward_equals_layer_by_layer():
+    """HierarchicalSFA's forward (switchboard + SFA as one strided convolution) gives what
+    the layers give one by one, with autograd, and falls back where it cannot fuse."""
+    data = small_pong(20, frames=1600)
+    stack = ts.fit(ts.hsfa_stack((20, 20), seed=1, field=4, stride=2), data.frames)
+    assert all(m.regular for m in stack if isinstance(m, ts.Switchboard))
+    plain = torch.nn.Sequential(*stack)  # the same layers, no fusion
+    with torch.no_grad():
+        torch.testing.assert_close(stack(data.frames), plain(data.frames), rtol=0, atol=5e-4)
+        x64 = data.frames.double()
+        torch.testing.assert_close(stack(x64), plain(x64), rtol=1e-9, atol=1e-9)
+    x = data.frames[:2, :5].clone().requires_grad_(True)
+    stack(x).sum().backward()
+    assert x.grad is not None and float(x.grad.abs().sum()) > 0
+    irregular = ts.fit(ts.hsfa_stack((20, 20), seed=1, field=6, stride=4), data.frames)
+    assert not irregular[1].regular  # (20 - 6) % 4 != 0: the gather path
+    with torch.no_grad():
+        plain = torch.nn.Sequential(*irregular)(data.frames)
+        torch.testing.assert_close(irregular(data.frames), plain, rtol=0, atol=5e-4)

@@ -12,7 +12,9 @@ The rules `fit` follows, in one place:
   but that of the fitted layers. The module is returned in eval mode.
 - Randomness: every seeded `Noise` is reseeded at the start (`Noise.reseed`), so a fit is a
   function of the stack's configuration, its seeds and the data: refitting gives the
-  state a fresh stack would get.
+  state a fresh stack would get. A stream is re-run once per fittable layer, and each
+  pass is reseeded too, so layer i sees the noise its fitted prefix saw (as in memory,
+  where the data passes each layer once): a one-chunk stream fits what memory fits.
 - Failure: if fitting stops early (an error, KeyboardInterrupt), every layer whose fit did
   not finish in this call is reset (unfitted), in memory and streaming alike; the layers
   before it keep their new fit. Bad arguments (episode starts of the wrong shape, an
@@ -159,7 +161,10 @@ def _fit_in_memory(
 
 
 def _fit_stream(layers: list[nn.Module], fittable: list[int], factory: Any, done: Any) -> None:
+    noises = [n for m in layers for n in m.modules() if isinstance(n, Noise)]
     for i in fittable:
+        for n in noises:  # every pass draws the first pass's noise (see the module docstring)
+            n.reseed()
         m = layers[i]
         _fit_layer(m, _through(layers[:i], iter_chunks("fit", factory)))
         done(i, m)

@@ -17,12 +17,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
-from torch import nn
+from torch import Tensor, nn
 
 from .errors import ArgumentError
 from .layers import SFA, FieldSFA, JoinFields, Noise, PolynomialExpansion, Switchboard
 from .layers.arguments import check_int, check_nonnegative, check_seed
+from .layers.base import ProjectionLayer
 from .layers.fields import field_offsets
+from .layers.linalg import fold_is_safe
 
 
 @dataclass(frozen=True)
@@ -63,7 +65,7 @@ def hsfa_plan(
     *,
     field: int = 10,
     stride: int = 5,
-    level_field: int = 4,
+    level_field: int = 3,
     level_stride: int = 2,
     features: Sequence[Sequence[int]] = LEVEL_FEATURES,
     top_grid: int = 4,
@@ -99,6 +101,40 @@ def hsfa_plan(
         f, s = level_field, level_stride
 
 
+class HierarchicalSFA(nn.Sequential):
+    """An nn.Sequential whose forward fuses every `Switchboard` followed by a fitted shared
+    projection (SFA) into one strided convolution (`Switchboard.project`): the fields are
+    never materialized, which is most of a level's memory traffic. Same outputs up to float
+    rounding; `torch_sfa.fit` fits the layers one by one as in any nn.Sequential (so the
+    statistics still see every field), and the state_dict is an nn.Sequential's."""
+
+    def forward(self, x: Tensor) -> Tensor:
+        layers = list(self)
+        i = 0
+        while i < len(layers):
+            layer = layers[i]
+            after = layers[i + 1] if i + 1 < len(layers) else None
+            if _fusable(layer, after, x):
+                x = layer.project(layer.check_input(x), after)
+                i += 2
+            else:
+                x = layer(x)
+                i += 1
+        return x
+
+
+def _fusable(layer: nn.Module, after: nn.Module | None, x: Tensor) -> bool:
+    """A regular Switchboard then a fitted shared projection of its fields' width, whose
+    mean folds into a bias without losing precision in x's dtype."""
+    if not (isinstance(layer, Switchboard) and layer.regular) or isinstance(after, FieldSFA):
+        return False
+    if not (isinstance(after, ProjectionLayer) and after.is_fitted):
+        return False
+    if after.in_features != layer.field_features or not isinstance(x, Tensor):
+        return False
+    return x.dtype == torch.float64 or fold_is_safe(after.mean, after.projection)
+
+
 def hsfa_stack(
     image_shape: Sequence[int],
     *,
@@ -106,7 +142,7 @@ def hsfa_stack(
     out_features: int = 32,
     field: int = 10,
     stride: int = 5,
-    level_field: int = 4,
+    level_field: int = 3,
     level_stride: int = 2,
     features: Sequence[Sequence[int]] = LEVEL_FEATURES,
     top_grid: int = 4,
@@ -117,7 +153,7 @@ def hsfa_stack(
     shared: bool = True,
     channels_first: bool = False,
     matmul_dtype: str = "float32",
-) -> nn.Sequential:
+) -> HierarchicalSFA:
     """The hierarchical SFA network for flat ``(..., T, H*W*C)`` frames of ``image_shape``
     ((H, W), or (H, W, C); ``channels_first=True``: (C, H, W), as a time frame gives):
     the levels of `hsfa_plan`, each Noise -> Switchboard -> SFA(reduce) -> Noise ->
@@ -183,4 +219,4 @@ def hsfa_stack(
     mods += [noise(noise_std), sfa(out_features, fields=False)]
     for _ in range(top_layers - 1):
         mods += [noise(noise_std), PolynomialExpansion(degree), sfa(out_features, fields=False)]
-    return nn.Sequential(*mods)
+    return HierarchicalSFA(*mods)

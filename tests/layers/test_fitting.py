@@ -101,3 +101,23 @@ def test_on_layer_is_called_once_per_fitted_layer_in_order():
     seen.clear()
     fit(stack, lambda: iter([x[:150], x[150:]]), on_layer=lambda i, m: seen.append(i))
     assert seen == [0, 2]
+
+
+def test_stream_passes_redraw_the_same_noise():
+    """Each pass of a streamed fit is reseeded: a one-chunk stream fits what memory fits,
+    noise layers included (else later layers see other noise than their prefix did)."""
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(2, 300, 6, generator=g, dtype=torch.float64).cumsum(1)
+
+    def stack() -> nn.Sequential:
+        return nn.Sequential(
+            Noise(0.3, relative="feature", seed=5),
+            SFA(4),
+            Noise(0.3, seed=6),
+            QuadraticExpansion(),
+            SFA(3),
+        )
+
+    memory = fit(stack(), x)
+    streamed = fit(stack(), lambda: iter([x]))
+    torch.testing.assert_close(streamed(x), memory(x), rtol=1e-12, atol=1e-12)

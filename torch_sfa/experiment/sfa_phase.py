@@ -200,24 +200,8 @@ def fit_stack(stack: nn.Module, data: Data | WalkStream, *, progress: bool = Fal
         if isinstance(data, Data):
             fit(stack, data.inputs, episode_starts=data.starts, on_layer=done)
         else:
-            fit(stack, _same_noise(stack, data.fit_chunks), on_layer=done)
+            fit(stack, data.fit_chunks, on_layer=done)
     return time.perf_counter() - t0
-
-
-def _same_noise(stack: nn.Module, factory: Callable[[], Any]) -> Callable[[], Any]:
-    """``factory`` that first reseeds the stack's seeded ``Noise`` layers, so every pass of a
-    streamed fit draws the noise the first pass drew: layer i is fitted on the same noisy
-    data its fitted prefix saw (as in memory, where the data passes each layer once). A
-    stream of one chunk then fits exactly what the in-memory fit does."""
-    from torch_sfa.layers.noise import Noise
-
-    def chunks() -> Any:
-        for m in stack.modules():
-            if isinstance(m, Noise):
-                m.reseed()
-        return factory()
-
-    return chunks
 
 
 @dataclass

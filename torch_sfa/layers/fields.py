@@ -31,6 +31,7 @@ import torch
 from torch import Tensor, nn
 
 from ..errors import ArgumentError
+from .base import ProjectionLayer
 from .data import check_float
 
 
@@ -112,7 +113,8 @@ class Switchboard(nn.Module):
     def field_features(self) -> int:
         return self.field[0] * self.field[1] * self.in_grid[2]
 
-    def forward(self, x: Tensor) -> Tensor:
+    def check_input(self, x: Tensor) -> Tensor:
+        """Refuse anything but a float (..., T, H*W*C) tensor, naming the Switchboard."""
         name = type(self).__name__
         check_float(name, x)
         if x.ndim < 2 or x.shape[-1] != self.in_features:
@@ -120,6 +122,10 @@ class Switchboard(nn.Module):
                 f"{name}: expected (..., T, {self.in_features}) input (the grid "
                 f"{self.in_grid} flattened), got shape {tuple(x.shape)}"
             )
+        return x
+
+    def forward(self, x: Tensor) -> Tensor:
+        self.check_input(x)
         h, w, c = self.in_grid
         (fh, fw), (rows, cols) = self.field, self._offsets
         t = x.shape[-2]
@@ -140,6 +146,32 @@ class Switchboard(nn.Module):
             v = v[:, :, r[:, None], q[None, :]]
         v = v.permute(0, 2, 3, 1, 5, 6, 4)  # (L, rows, cols, T, fh, fw, C)
         return v.reshape(*x.shape[:-2], self.fields, t, self.field_features)
+
+    @property
+    def regular(self) -> bool:
+        """Whether the fields are evenly spaced on both axes (a strided convolution)."""
+        return bool(_step(self._offsets[0]) and _step(self._offsets[1]))
+
+    def project(self, x: Tensor, layer: ProjectionLayer) -> Tensor:
+        """``layer(self(x))`` for a fitted shared ``(x - mean) @ projection`` layer (SFA,
+        PCA, ...) without materializing the fields: one strided convolution of the frames
+        with the K projections as filters, bias ``-mean @ projection``. Needs `regular`
+        fields; the result equals the two-step one up to float rounding (the fold of the
+        mean is exact in real arithmetic; `HierarchicalSFA` checks it is safe in float32)."""
+        h, w, c = self.in_grid
+        (fh, fw), t = self.field, x.shape[-2]
+        proj = layer.projection.to(x.dtype)  # (fh*fw*c, K), features in (fh, fw, c) order
+        k = proj.shape[1]
+        weight = proj.T.reshape(k, fh, fw, c).permute(0, 3, 1, 2)
+        bias = -(layer.mean.to(proj.dtype) @ proj)
+        if self.channels_first:
+            img = x.reshape(-1, c, h, w)
+        else:
+            img = x.reshape(-1, h, w, c).permute(0, 3, 1, 2)
+        steps = (_step(self._offsets[0]), _step(self._offsets[1]))
+        y = torch.nn.functional.conv2d(img, weight, bias, stride=steps)  # (L*T, K, rows, cols)
+        y = y.reshape(-1, t, k, self.fields).permute(0, 3, 1, 2)  # (L, P, T, K)
+        return y.reshape(*x.shape[:-2], self.fields, t, k)
 
     def transform_starts(self, starts: Tensor) -> Tensor:
         """Episode starts (..., T) of the input -> (..., P, T) of the fields."""

@@ -281,7 +281,7 @@ class Projector:
         self.mean_src, self.src = mean, projection  # the buffers this was made from
         self.p = projection.to(dtype)
         self.p_t = self.p.T.contiguous()
-        self.fold = dtype == torch.float64 or _fold_is_safe(mean, projection)
+        self.fold = dtype == torch.float64 or fold_is_safe(mean, projection)
         self.bias = -(mean.to(projection.dtype) @ projection).to(dtype)
         self.bias_col = self.bias[:, None]
         self.mean = mean.to(dtype)
@@ -299,6 +299,7 @@ class Projector:
         return y.reshape(*lead, self.p.shape[1])
 
 
-def _fold_is_safe(mean: Tensor, projection: Tensor) -> bool:
+def fold_is_safe(mean: Tensor, projection: Tensor) -> bool:
+    """Whether ``x @ P - mean @ P`` keeps float32 precision (``|mean| @ |P|`` not >> 1)."""
     # x @ P - mean @ P loses float32 precision when |mean| @ |P| >> 1 (e.g. pixels 0..255).
     return bool((mean.abs().to(projection.dtype) @ projection.abs()).max() < 100.0)
