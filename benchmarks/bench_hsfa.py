@@ -23,9 +23,10 @@ beside MDP 3.6's hinet network of the same plan on the same Pong frames.
    ``noise_std``: the later inputs are unit-variance SFA outputs) and is made the identity
    after training (MDP adds noise in execute too; ours is off in eval mode). MDP's SFANodes
    use ``rank_deficit_method="auto"`` (its PCA solver: some field covariances are rank
-   deficient). Each env's sequence is one chunk on both sides; episode restarts inside a
-   sequence are ignored on both sides. The fields' contents of the two switchboards are
-   checked equal first (`switchboard_check`). Printed: fit seconds, forward frames/s on
+   deficient). Episode restarts cut the sequences as in a run: ours gets the walk's
+   ``episode_starts``, MDP one chunk per episode segment of each env (single frames left
+   out: MDP needs two per chunk). The fields of the two switchboards are checked equal
+   first (`switchboard_check`). Printed: fit seconds, forward frames/s on
    the held-out frames and the best |corr| of the 8 slowest outputs with ball_x, ball_y and
    paddle_y on them, both sides, measured in one run. Without ``--mdp-python`` only our
    column is printed.
@@ -36,6 +37,7 @@ OMP_WAIT_POLICY defaults to PASSIVE (see bench_layers.py).
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 import math
 import os
@@ -59,13 +61,17 @@ from hydra import compose, initialize_config_dir  # noqa: E402
 import torch_sfa as ts  # noqa: E402
 from torch_sfa.experiment import build  # noqa: E402
 from torch_sfa.experiment.sfa_phase import Data, experiment_walk_data  # noqa: E402
-from torch_sfa.hsfa import hsfa_plan  # noqa: E402
+from torch_sfa.hsfa import LEVEL_FEATURES, hsfa_plan  # noqa: E402
 from torch_sfa.layers.fields import Switchboard  # noqa: E402
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 #: hsfa settings whose fields tile the grid exactly (MDP's switchboard needs it) at 100x100
 SETTINGS = {"field": 10, "stride": 5, "level_field": 3, "level_stride": 2}
-NOISE = {"input_noise_std": 0.05, "noise_std": 0.01}  # hsfa_stack's defaults, said here
+#: hsfa_stack's defaults that the MDP network copies (they are left at their defaults here)
+DEFAULTS = {
+    name: inspect.signature(ts.hsfa_stack).parameters[name].default
+    for name in ("input_noise_std", "noise_std", "out_features", "top_layers", "degree")
+}
 FORCES = ("ball_x", "ball_y", "paddle_y")
 SLOWEST = 8
 
@@ -82,7 +88,7 @@ def pong(size: int, envs: int, frames: int, tag: str, seed: int = 0) -> Data:
 
 def stack(size: int, device: torch.device) -> torch.nn.Sequential:
     """The benchmarked hsfa_stack for size x size frames (seed 0, SETTINGS)."""
-    return ts.hsfa_stack((size, size), seed=0, **SETTINGS, **NOISE).to(device)
+    return ts.hsfa_stack((size, size), seed=0, **SETTINGS).to(device)
 
 
 def median_seconds(device: torch.device, f: Callable[[], object], repeats: int) -> float:
@@ -156,7 +162,11 @@ import numpy as np
 import mdp
 folder, cfg = sys.argv[1], json.loads(sys.argv[2])
 np.random.seed(0)
-train = np.load(folder + "/train.npy").astype("float64")  # (envs, T, D): a chunk per env
+train = np.load(folder + "/train.npy").astype("float64")  # (envs, T, D)
+starts = np.load(folder + "/starts.npy")  # (envs, T): a chunk per episode segment
+chunks = [c for x, s in zip(train, starts) for c in np.split(x, np.flatnonzero(s[1:]) + 1)]
+single = sum(len(c) == 1 for c in chunks)
+chunks = [c for c in chunks if len(c) > 1]
 test = np.load(folder + "/test.npy").astype("float64")
 noise = lambda std, d=None: mdp.nodes.NormalNoiseNode(noise_args=(0, std), input_dim=d)
 sfa = lambda k: mdp.nodes.SFANode(output_dim=k, rank_deficit_method="auto")
@@ -175,7 +185,7 @@ for _ in range(cfg["top_layers"] - 1):
     nodes += [noise(std), quad(), sfa(cfg["out"])]
 flow = mdp.Flow(nodes)
 t0 = time.perf_counter()
-flow.train([list(train)] * len(nodes))
+flow.train([chunks] * len(nodes))
 fit = time.perf_counter() - t0
 mdp.nodes.NormalNoiseNode._execute = lambda self, x: x  # eval mode: no noise
 times = []
@@ -184,7 +194,7 @@ for _ in range(cfg["repeats"]):
     y = flow.execute(test)
     times.append(time.perf_counter() - t0)
 np.save(folder + "/out.npy", y)
-print(json.dumps({"fit": fit, "forward": sorted(times)[len(times) // 2]}))
+print(json.dumps({"fit": fit, "forward": sorted(times)[len(times) // 2], "single": single}))
 """
 
 
@@ -201,6 +211,8 @@ def compare(args: argparse.Namespace, device: torch.device) -> tuple[list[list[s
     train = pong(size, args.envs, args.envs * args.steps, "collect")
     test = pong(size, args.envs, args.envs * args.test_steps, "analysis")
     plan = hsfa_plan((size, size), **SETTINGS)
+    if DEFAULTS["degree"] != 2:
+        raise SystemExit("MDP's QuadraticExpansionNode is degree 2 only")
     for lv in plan:
         (h, w, _), (fh, fw), s = lv.in_grid, lv.field, lv.stride
         if (h - fh) % s or (w - fw) % s:
@@ -208,7 +220,8 @@ def compare(args: argparse.Namespace, device: torch.device) -> tuple[list[list[s
     x, xt = train.inputs.to(device), test.inputs.reshape(-1, test.inputs.shape[-1])
     force = test.driving_force.reshape(-1, test.driving_force.shape[-1])
     model = stack(size, device)
-    t_fit = timed(device, lambda: ts.fit(model, x))
+    starts = train.starts.to(device)
+    t_fit = timed(device, lambda: ts.fit(model, x, episode_starts=starts))
     fps = forward_fps(model, xt.to(device), args.repeats)
     with torch.inference_mode():
         ours_corr = best_corr(model(xt.to(device)).cpu(), force)
@@ -217,18 +230,19 @@ def compare(args: argparse.Namespace, device: torch.device) -> tuple[list[list[s
     if args.mdp_python:
         cfg = {
             "levels": [asdict(lv) for lv in plan],
-            "input_std": NOISE["input_noise_std"] * float(x.var((0, 1)).mean().sqrt()),
-            "std": NOISE["noise_std"],
-            "out": 32,
-            "top_layers": 2,
+            "input_std": DEFAULTS["input_noise_std"] * float(x.var((0, 1)).mean().sqrt()),
+            "std": DEFAULTS["noise_std"],
+            "out": DEFAULTS["out_features"],
+            "top_layers": DEFAULTS["top_layers"],
             "repeats": args.mdp_repeats,
         }
         del x, model  # memory for MDP
-        inputs = {"train": train.inputs.numpy(), "test": xt.numpy()}
+        inputs = {"train": train.inputs.numpy(), "starts": train.starts.numpy(), "test": xt.numpy()}
         out, arrays = run_mdp(args.mdp_python, MDP_SCRIPT, inputs, [json.dumps(cfg)], ["out"])
         res = json.loads(out.strip().splitlines()[-1])
         mdp_fps = len(xt) / res["forward"]
         mdp_corr = best_corr(torch.from_numpy(arrays["out"]), force)
+        said += f" (MDP's fit without the {res['single']} one-frame episode segments)"
         ratios = [res["fit"] / t_fit, fps / mdp_fps] + [
             c / m for c, m in zip(ours_corr, mdp_corr, strict=True)
         ]
@@ -265,7 +279,7 @@ def main(argv: list[str] | None = None) -> None:
     load = Path("/proc/loadavg").read_text().split()[0] if Path("/proc/loadavg").exists() else "?"
     print(
         f"load={load} device={device} threads={torch.get_num_threads()} "
-        f"settings={SETTINGS | NOISE} (hsfa_stack defaults otherwise)"
+        f"settings={SETTINGS} defaults={DEFAULTS} plan features={LEVEL_FEATURES}"
     )
     if args.sizes:
         rows = speed_rows(args, device)

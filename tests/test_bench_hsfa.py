@@ -1,0 +1,43 @@
+"""benchmarks/bench_hsfa.py runs end to end at tiny sizes (no MDP unless its venv exists)."""
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+MDP_PYTHON = Path("/tmp/mdp-venv/bin/python")
+
+
+def _bench():
+    spec = importlib.util.spec_from_file_location(
+        "bench_hsfa", ROOT / "benchmarks" / "bench_hsfa.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["bench_hsfa"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture
+def threads():
+    before = torch.get_num_threads()
+    yield
+    torch.set_num_threads(before)
+
+
+def test_bench_hsfa_prints_its_tables(capsys, threads):
+    args = ["--sizes", "20", "--fit-frames", "200", "--batch", "150", "--repeats", "1"]
+    args += ["--threads", "1", "--compare-size", "20", "--envs", "4", "--steps", "100"]
+    _bench().main([*args, "--test-steps", "50"])
+    out = capsys.readouterr().out
+    assert "| 20x20 | 1 | 150 x 400 |" in out and "| 20x20 | 1 | 100 x 400 (rollout) |" in out
+    assert "grid 20 -> 3" in out and "| fit s |" in out
+    assert out.count("best abs corr") == 3
+
+
+@pytest.mark.skipif(not MDP_PYTHON.exists(), reason="no MDP 3.6 venv at /tmp/mdp-venv")
+def test_mdp_switchboard_cuts_our_fields():
+    assert _bench().switchboard_check(str(MDP_PYTHON)).startswith("same 6 fields of 30 values")
