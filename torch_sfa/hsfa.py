@@ -45,7 +45,7 @@ class HsfaLevel:
 
 
 #: (reduce, out) slow features per field at levels 1, 2, 3 and above
-LEVEL_FEATURES: tuple[tuple[int, int], ...] = ((8, 8), (16, 16), (32, 32))
+LEVEL_FEATURES: tuple[tuple[int, int], ...] = ((8, 16), (16, 32), (32, 32))
 
 
 def _features_of(owner: str, features: Sequence[Sequence[int]]) -> list[tuple[int, int]]:
@@ -101,14 +101,36 @@ def hsfa_plan(
         f, s = level_field, level_stride
 
 
+#: layers that act on each frame alone (so frames can be processed in blocks)
+_PER_FRAME = (Noise, Switchboard, JoinFields, ProjectionLayer, PolynomialExpansion)
+
+
 class HierarchicalSFA(nn.Sequential):
     """An nn.Sequential whose forward fuses every `Switchboard` followed by a fitted shared
     projection (SFA) into one strided convolution (`Switchboard.project`): the fields are
     never materialized, which is most of a level's memory traffic. Same outputs up to float
     rounding; `torch_sfa.fit` fits the layers one by one as in any nn.Sequential (so the
-    statistics still see every field), and the state_dict is an nn.Sequential's."""
+    statistics still see every field), and the state_dict is an nn.Sequential's.
+
+    In eval mode, when every layer acts on each frame alone, a batch is run in blocks of
+    ``block_frames`` frames, so each level's intermediate results stay in the CPU caches
+    (a block of 100x100 frames widens ~4x inside a level)."""
+
+    block_frames = 512
 
     def forward(self, x: Tensor) -> Tensor:
+        frames = x.numel() // max(1, x.shape[-1]) if isinstance(x, Tensor) and x.ndim else 0
+        if self.training or frames <= self.block_frames or not self._per_frame():
+            return self._forward(x)
+        flat = x.reshape(-1, x.shape[-1])
+        blocks = [self._forward(b) for b in flat.split(self.block_frames)]
+        y = torch.cat(blocks, 0)
+        return y.reshape(*x.shape[:-1], y.shape[-1])
+
+    def _per_frame(self) -> bool:
+        return all(isinstance(m, _PER_FRAME) for m in self)
+
+    def _forward(self, x: Tensor) -> Tensor:
         layers = list(self)
         i = 0
         while i < len(layers):
@@ -117,10 +139,22 @@ class HierarchicalSFA(nn.Sequential):
             if _fusable(layer, after, x):
                 x = layer.project(layer.check_input(x), after)
                 i += 2
+            elif isinstance(after, JoinFields) and _plain_projection(layer):
+                x = layer.forward_rows(x)  # JoinFields regroups rows: no transpose
+                i += 1
             else:
                 x = layer(x)
                 i += 1
         return x
+
+
+def _plain_projection(layer: nn.Module) -> bool:
+    """A fitted shared projection (its forward is `ProjectionLayer.forward`)."""
+    return (
+        isinstance(layer, ProjectionLayer)
+        and not isinstance(layer, FieldSFA)
+        and type(layer).forward is ProjectionLayer.forward
+    )
 
 
 def _fusable(layer: nn.Module, after: nn.Module | None, x: Tensor) -> bool:
@@ -146,9 +180,9 @@ def hsfa_stack(
     level_stride: int = 2,
     features: Sequence[Sequence[int]] = LEVEL_FEATURES,
     top_grid: int = 4,
-    top_layers: int = 2,
+    top_layers: int = 4,
     degree: int = 2,
-    input_noise_std: float = 0.05,
+    input_noise_std: float = 0.01,
     noise_std: float = 0.01,
     shared: bool = True,
     channels_first: bool = False,

@@ -207,3 +207,11 @@ def test_hierarchy_fits_streams_and_backpropagates():
     memory(xg).square().sum().backward()
     assert xg.grad is not None and bool(torch.isfinite(xg.grad).all())
     assert float(xg.grad.abs().sum()) > 0
+
+
+def test_forward_rows_is_forward_in_row_major():
+    x = ts.QuadraticExpansion()(slow_signals(2, 200, 6, seed=6).float())  # feature-major
+    sfa = ts.SFA(3).fit(x)
+    rows = sfa.forward_rows(x)
+    assert rows.is_contiguous() and not sfa(x).is_contiguous()
+    torch.testing.assert_close(rows, sfa(x))

@@ -255,9 +255,10 @@ class ProjectionLayer(FitLayer):
         self.matmul_dtype = check_choice(name, "matmul_dtype", matmul_dtype, SUPPORTED_DTYPES)
         self.register_buffer("rank_deficit", torch.zeros(deficit_shape, dtype=torch.long))
 
-    def _project(self, x: Tensor) -> Tensor:
+    def _project(self, x: Tensor, rows: bool = False) -> Tensor:
         """(x - mean) @ projection in x's dtype, with the cast projection and bias cached
-        until the buffers change (a rollout calls this thousands of times per second)."""
+        until the buffers change (a rollout calls this thousands of times per second);
+        ``rows``: a row-major result (see `Projector`)."""
         mean, proj = self.mean, self.projection
         cached = self._projector
         try:
@@ -271,11 +272,15 @@ class ProjectionLayer(FitLayer):
                 plain = [t.clone() if t.is_inference() else t for t in (mean, proj)]
                 projector = Projector(plain[0], plain[1], x.dtype)
             cached = self._projector = (key, mean, proj, projector)
-        return cached[3](x)
+        return cached[3](x, rows)
 
     def forward(self, x: Tensor) -> Tensor:
         x = self._check_forward(x)
         return self._project(x)
+
+    def forward_rows(self, x: Tensor) -> Tensor:
+        """``forward`` with a row-major (contiguous) result whatever x's layout."""
+        return self._project(self._check_forward(x), rows=True)
 
     def extra_repr(self) -> str:
         return f"out_features={self.out_features}, {super().extra_repr()}"

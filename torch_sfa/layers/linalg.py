@@ -286,12 +286,14 @@ class Projector:
         self.bias_col = self.bias[:, None]
         self.mean = mean.to(dtype)
 
-    def __call__(self, x: Tensor) -> Tensor:
+    def __call__(self, x: Tensor, rows: bool = False) -> Tensor:
+        """The projection of x (..., D); ``rows=True`` asks for a row-major result also from
+        feature-major input (cheaper for a consumer that regroups rows, e.g. JoinFields)."""
         lead = x.shape[:-1]
         x2 = x.reshape(-1, x.shape[-1])
         if not self.fold:
             y = (x2 - self.mean) @ self.p
-        elif x2.shape[0] > 1 and x2.stride(0) == 1:
+        elif x2.shape[0] > 1 and x2.stride(0) == 1 and not rows:
             # feature-major input (e.g. from PolynomialExpansion): stay feature-major
             y = torch.addmm(self.bias_col, self.p_t, x2.T).T
         else:
