@@ -19,19 +19,23 @@ The rules `fit` follows, in one place:
   not finish in this call is reset (unfitted), in memory and streaming alike; the layers
   before it keep their new fit. Bad arguments (episode starts of the wrong shape, an
   empty batch) are refused at entry, before any layer changes.
+- Speed: a stream's fitted prefix runs through `run_layers`, which computes a regular
+  Switchboard and the fitted shared SFA after it as one strided convolution (equal up to
+  float rounding), so the fields are materialized only to fit the layer that reads them.
 - Runs without autograd and outside inference mode (fitted buffers are ordinary tensors),
   also when called under ``torch.inference_mode()``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any
 
 from torch import Tensor, nn
 
 from .layers.base import fitting_mode, is_fittable
 from .layers.data import Chunk, check_nonempty, check_starts, is_stream_factory, iter_chunks
+from .layers.fields import can_project, rows_before_join
 from .layers.noise import Noise
 
 #: leaf types that keep training mode during `fit` (everything else not fitted runs in eval)
@@ -174,9 +178,29 @@ def _through(prefix: list[nn.Module], chunks: Iterable[Chunk]) -> Iterator[Chunk
     """The chunks run through the (fitted) layers of ``prefix``, one at a time."""
     for x, s in chunks:
         x, s = _check_chunk(x, s)
-        for prev in prefix:
-            x, s = _apply(prev, x, s)
-        yield x, s
+        yield run_layers(prefix, x, s)
+
+
+def run_layers(layers: Sequence[nn.Module], x: Tensor, starts: Tensor | None = None) -> Chunk:
+    """``x`` through ``layers`` in order, episode starts carried along (`_apply`), with the
+    receptive-field shortcuts: a regular Switchboard and the fitted shared SFA after it run
+    as one strided convolution (`Switchboard.project`, `can_project`), and a projection
+    before JoinFields gives rows. The results equal the layer-by-layer ones up to float
+    rounding; `HierarchicalSFA`'s forward and a stream's fitted prefix use it."""
+    i = 0
+    while i < len(layers):
+        layer, after = layers[i], layers[i + 1] if i + 1 < len(layers) else None
+        if can_project(layer, after, x):
+            x = layer.project(layer.check_input(x), after)
+            starts = None if starts is None else layer.transform_starts(starts)
+            i += 2
+            continue
+        if rows_before_join(layer, after):
+            x = layer.forward_rows(x)
+        else:
+            x, starts = _apply(layer, x, starts)
+        i += 1
+    return x, starts
 
 
 def _fit_layer(m: nn.Module, chunks: Iterable[Chunk]) -> None:

@@ -20,11 +20,11 @@ import torch
 from torch import Tensor, nn
 
 from .errors import ArgumentError
+from .fitting import run_layers
 from .layers import SFA, FieldSFA, JoinFields, Noise, PolynomialExpansion, Switchboard
 from .layers.arguments import check_int, check_nonnegative, check_seed
 from .layers.base import ProjectionLayer
 from .layers.fields import field_offsets
-from .layers.linalg import fold_is_safe
 
 
 @dataclass(frozen=True)
@@ -131,42 +131,7 @@ class HierarchicalSFA(nn.Sequential):
         return all(isinstance(m, _PER_FRAME) for m in self)
 
     def _forward(self, x: Tensor) -> Tensor:
-        layers = list(self)
-        i = 0
-        while i < len(layers):
-            layer = layers[i]
-            after = layers[i + 1] if i + 1 < len(layers) else None
-            if _fusable(layer, after, x):
-                x = layer.project(layer.check_input(x), after)
-                i += 2
-            elif isinstance(after, JoinFields) and _plain_projection(layer):
-                x = layer.forward_rows(x)  # JoinFields regroups rows: no transpose
-                i += 1
-            else:
-                x = layer(x)
-                i += 1
-        return x
-
-
-def _plain_projection(layer: nn.Module) -> bool:
-    """A fitted shared projection (its forward is `ProjectionLayer.forward`)."""
-    return (
-        isinstance(layer, ProjectionLayer)
-        and not isinstance(layer, FieldSFA)
-        and type(layer).forward is ProjectionLayer.forward
-    )
-
-
-def _fusable(layer: nn.Module, after: nn.Module | None, x: Tensor) -> bool:
-    """A regular Switchboard then a fitted shared projection of its fields' width, whose
-    mean folds into a bias without losing precision in x's dtype."""
-    if not (isinstance(layer, Switchboard) and layer.regular) or isinstance(after, FieldSFA):
-        return False
-    if not (isinstance(after, ProjectionLayer) and after.is_fitted):
-        return False
-    if after.in_features != layer.field_features or not isinstance(x, Tensor):
-        return False
-    return x.dtype == torch.float64 or fold_is_safe(after.mean, after.projection)
+        return run_layers(list(self), x)[0]
 
 
 def hsfa_stack(

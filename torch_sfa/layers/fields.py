@@ -33,6 +33,7 @@ from torch import Tensor, nn
 from ..errors import ArgumentError
 from .base import ProjectionLayer
 from .data import check_float
+from .linalg import fold_is_safe
 
 
 def _pair(owner: str, name: str, value: int | tuple[int, int]) -> tuple[int, int]:
@@ -201,3 +202,31 @@ class JoinFields(nn.Module):
     def transform_starts(self, starts: Tensor) -> Tensor:
         """Episode starts (..., P, T) of the fields -> (..., T) (the same for every field)."""
         return starts[..., 0, :]
+
+
+def can_project(layer: nn.Module, after: nn.Module | None, x: Tensor) -> bool:
+    """Whether ``after(layer(x))`` may run as ``layer.project(x, after)``: a regular
+    Switchboard, then a fitted shared projection (not `FieldSFA`) of its fields' width
+    whose mean folds into a bias without losing precision in x's dtype."""
+    from .field_sfa import FieldSFA
+
+    if not (isinstance(layer, Switchboard) and layer.regular) or isinstance(after, FieldSFA):
+        return False
+    if not (isinstance(after, ProjectionLayer) and after.is_fitted):
+        return False
+    if after.in_features != layer.field_features or not isinstance(x, Tensor):
+        return False
+    return x.dtype == torch.float64 or fold_is_safe(after.mean, after.projection)
+
+
+def rows_before_join(layer: nn.Module, after: nn.Module | None) -> bool:
+    """Whether ``layer`` is a shared projection whose result JoinFields regroups next: it
+    should then give rows (`ProjectionLayer.forward_rows`), not a feature-major view."""
+    from .field_sfa import FieldSFA
+
+    return (
+        isinstance(after, JoinFields)
+        and isinstance(layer, ProjectionLayer)
+        and not isinstance(layer, FieldSFA)
+        and type(layer).forward is ProjectionLayer.forward
+    )
