@@ -20,3 +20,13 @@ def test_readme_example_runs_and_gradients_reach_the_encoder():
     assert eta.shape == (32,) and bool(torch.isfinite(eta).all())
     # the slowest feature of a Pong video is much slower than the fastest
     assert float(eta.min()) < 0.5 * float(eta.max())
+
+
+def test_readme_hierarchical_example_runs():
+    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), re.S)
+    namespace: dict = {}
+    exec(compile(blocks[0], str(README), "exec"), namespace)  # its imports
+    hsfa = next(b for b in blocks if "hsfa_stack" in b)
+    exec(compile(hsfa, str(README), "exec"), namespace)
+    assert namespace["slow"].shape == (4, 300, 32)
+    assert bool(torch.isfinite(namespace["slow"]).all())
