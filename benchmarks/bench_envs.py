@@ -8,6 +8,7 @@ filter), the ratio, and the fraction of the memory write bandwidth (a large
 tensor fill, measured here) that the float32 frames use.
 
     python benchmarks/bench_envs.py [--device cpu|cuda] [--batch 4096] [--threads 1]
+        [--pong-sizes 10 50]  (e.g. --pong-sizes 100 200 --batch 256 for large frames)
 """
 
 from __future__ import annotations
@@ -140,6 +141,9 @@ def main() -> None:
         "2 threads 10-100x slower for these small ops; 0 keeps torch's default)",
     )
     ap.add_argument("--pillow-frames", type=int, default=2000)
+    ap.add_argument(
+        "--pong-sizes", type=int, nargs="+", default=[10, 50], help="Pong image sizes to run"
+    )
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -153,8 +157,8 @@ def main() -> None:
         f"{'of bw':>9} {'reused bw':>9}"
     )
     b = args.batch
-    bench("Pong 10x10", partial(Pong, b, 10, device=dev), pillow_pong, args, bw)
-    bench("Pong 50x50", partial(Pong, b, 50, device=dev), pillow_pong, args, bw)
+    for n in args.pong_sizes:
+        bench(f"Pong {n}x{n}", partial(Pong, b, n, device=dev), pillow_pong, args, bw)
     bench("CartPole 50x10", partial(CartPole, b, 50, 10, device=dev), pillow_cartpole, args, bw)
 
 

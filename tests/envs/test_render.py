@@ -37,7 +37,7 @@ def pong_area(p: PongParams) -> float:
     return wall + p.paddle_length * p.paddle_width * s * s + math.pi * (p.ball_radius * s) ** 2
 
 
-@pytest.mark.parametrize("size", [3, 5, 10, 20, 50])
+@pytest.mark.parametrize("size", [3, 5, 10, 20, 50, 100, 200])
 def test_pong_total_intensity_is_the_drawn_area(size):
     p = PongParams(image_size=size)
     frames = P.render(pong_states(500, p, dtype=torch.float64), p)
@@ -57,7 +57,7 @@ def test_pong_float32_default_and_range():
         assert obs.min() >= 0 and obs.max() <= 1
 
 
-@pytest.mark.parametrize("size", [5, 10, 50])
+@pytest.mark.parametrize("size", [5, 10, 50, 100, 200])
 def test_disc_shape_matches_fine_supersampling(size):
     """The strip disc is within a few percent of a pixel of a 64 x 64 supersampled disc."""
     g = torch.Generator().manual_seed(1)
@@ -76,7 +76,7 @@ def test_disc_shape_matches_fine_supersampling(size):
     assert err < max(0.02, 0.15 * r * r), float(err)
 
 
-@pytest.mark.parametrize("size", [5, 10, 50])
+@pytest.mark.parametrize("size", [5, 10, 50, 100, 200])
 def test_tenth_pixel_move_changes_frame_a_little(size):
     """Area coverage: a move changes the frame wherever the ball overlaps a pixel edge
     across the move (a disc strictly inside one pixel keeps that pixel's value)."""
