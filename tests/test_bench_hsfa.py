@@ -30,7 +30,7 @@ def threads():
 
 def test_bench_hsfa_prints_its_tables(capsys, threads):
     args = ["--sizes", "20", "--fit-frames", "200", "--batch", "150", "--repeats", "1"]
-    args += ["--threads", "1", "--compare-size", "20", "--envs", "4", "--steps", "100"]
+    args += ["--threads", "1", "--compare-size", "20", "--envs", "4", "--steps", "200"]
     _bench().main([*args, "--test-steps", "50"])
     out = capsys.readouterr().out
     assert "| 20x20 | 1 | 150 x 400 |" in out and "| 20x20 | 1 | 100 x 400 (rollout) |" in out
