@@ -87,6 +87,22 @@ def test_one_group_is_collect_walk_data(tmp_path):
         assert torch.equal(torch.cat([getattr(c, name) for c in chunks], 1), getattr(data, name))
 
 
+@pytest.mark.parametrize("time_frame", [False, True])
+def test_any_chunking_is_collect_walk_data(tmp_path, time_frame):
+    """Without a time frame the stream re-renders one recorded walk, so every chunking is
+    collect_walk_data's data; with one, each group is its own seeded walk."""
+    extra = ("collect.frames=1200", "collect.envs=6", _mb(40), f"task.time_frame={time_frame}")
+    exp = _exp(tmp_path, *extra)
+    chunks = list(experiment_walk_stream(exp)())
+    assert len({c.group for c in chunks}) > 1
+    rows = []
+    for g in sorted({c.group for c in chunks}):
+        mine = [c for c in chunks if c.group == g]
+        rows.append(torch.cat([c.frames for c in mine], 1))
+    data = experiment_walk_data(exp)
+    assert torch.equal(torch.cat(rows, 0), data.frames) != time_frame
+
+
 def _cut(data, cuts):
     """A stream of ``data`` (one group) cut in time at ``cuts``."""
     edges = [0, *cuts, data.frames.shape[1]]

@@ -3,28 +3,32 @@
 At 200x200 pixels the 96000 training frames are 15 GB of float32; ``WalkStream`` never holds
 them. The contract:
 
-- Calling a ``WalkStream`` returns a fresh iterator of ``WalkChunk``; every call re-creates
-  the environments and walks from the same seeds, so every pass (``torch_sfa.fit`` runs one
-  per fittable layer, the analysis one more) sees exactly the same frames.
-- The ``envs`` environments run in groups of at most ``plan.group_envs``; group ``g`` is its
-  own VectorEnv, seeded like ``collect_walk_data`` (``task.make_env``, ``task.walk.make``,
-  ``env.reset``, all with one seed) by ``group_seed(seed, tag, g)``: ``derive_seed(seed,
-  tag)`` for group 0, ``derive_seed(seed, tag, g)`` for the others. A stream of one group
-  is therefore exactly ``collect_walk_data``'s data.
-- Each group walks the full ``frames // envs`` steps, yielded in time blocks of at most
-  ``plan.block_steps``: chunks of ``(G, S, D)`` float32 frames on the device, their driving
-  force ``(G, S, F)`` and episode starts ``(G, S)``. Groups and blocks are split as evenly as
-  the sizes allow.
-- Memory: one chunk of frames is at most ``chunk_mb`` MiB (``plan_chunks``), whatever
-  ``frames`` is; the chunk never holds fewer than ``MIN_BLOCK_STEPS`` steps of one env.
+- Calling a ``WalkStream`` returns a fresh iterator of ``WalkChunk``; every call gives
+  exactly the same frames (``torch_sfa.fit`` runs one pass per fittable layer, the analysis
+  one more).
+- The walk is ``collect_walk_data``'s: all ``envs`` environments in one batch, seeded with
+  ``derive_seed(seed, tag)``. It is stepped once and recorded as states (a few numbers per
+  frame, `RecordedWalk`); every pass re-renders its chunks from them with the task's pure
+  ``render`` (the renderer is cheaper than memory, and a batched render of any block needs
+  no stepping). So any chunking gives ``collect_walk_data``'s frames.
+- Chunks are blocks of ``plan.group_envs`` environments x ``plan.block_steps`` steps
+  (``plan_chunks``): ``(G, S, D)`` float32 frames on the device, their driving force
+  ``(G, S, F)`` and episode starts ``(G, S)``, split as evenly as the sizes allow.
+- With a time frame (``task.time_frame``: pairs of frames) each group of environments is
+  instead its own walk, seeded by ``group_seed(seed, tag, g)`` (group 0: ``collect_walk_data``'s
+  seed), re-stepped on every pass.
+- Memory: one chunk of frames is at most ``chunk_mb`` MiB, whatever ``frames`` is; the
+  chunk never holds fewer than ``MIN_BLOCK_STEPS`` steps of one env.
 - A time difference across a block boundary is lost (MDP's SFANode does the same: its
   differences never cross chunks): a fraction 1/S of a sequence's differences. Blocks are
   kept at least ``GOOD_BLOCK_STEPS`` long where the walk is (at most 0.4% lost) before the
-  budget goes to more environments per group (fewer, larger env steps).
+  budget goes to more environments per block.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager, nullcontext
@@ -160,8 +164,35 @@ class WalkStream:
 
     def __call__(self) -> Iterator[WalkChunk]:
         plan = self.plan
+        if self.task.time_frame:  # frames are pairs: re-walk each group (see module doc)
+            for g, n in enumerate(plan.groups):
+                yield from self._group(g, n, plan.blocks)
+            return
+        walk = self.recorded
+        e0 = 0
         for g, n in enumerate(plan.groups):
-            yield from self._group(g, n, plan.blocks)
+            t0 = 0
+            for length in plan.blocks:
+                yield walk.chunk(slice(e0, e0 + n), slice(t0, t0 + length), self.source, g)
+                t0 += length
+            e0 += n
+
+    @functools.cached_property
+    def recorded(self) -> RecordedWalk:
+        """The whole walk of all ``envs`` environments as ``collect_walk_data`` runs it (one
+        env batch, one seed), recorded once as states: every pass re-renders its chunks
+        from them (a batched render of any block, no stepping)."""
+        from torch_sfa.envs.registry import get_dynamics
+
+        seed = derive_seed(self.seed, self.tag)
+        env = self.task.make_env(self.envs, self.device, seed)
+        walk = self.task.walk.make(seed)
+        with self.stepping():
+            obs, info = env.reset(seed=seed)
+            kind = type(env.state)
+            states, force, starts = _record(env, walk, obs, info, self.steps)
+        dynamics = get_dynamics(self.task.name)
+        return RecordedWalk(dynamics, self.task.params, kind, states, force, starts)
 
     def fit_chunks(self) -> Iterator[tuple[Tensor, Tensor]]:
         """A fresh iterable of ``(inputs, starts)`` pairs: a stream factory for
@@ -181,6 +212,50 @@ class WalkStream:
                 chunk, obs, info = _walk_block(env, walk, obs, info, length)
             yield WalkChunk(*chunk, self.source, g, t0)
             t0 += length
+
+
+@dataclass(frozen=True)
+class RecordedWalk:
+    """A walk's states ``(B, T)`` per state field, driving force ``(B, T, F)`` and episode
+    starts ``(B, T)``; `chunk` renders any block of it. The frames equal the env's: the
+    same pure ``render`` on the same states (batch-invariant: tests/envs/test_render.py)."""
+
+    dynamics: Any
+    params: Any
+    state_type: type  # the task's state dataclass
+    states: dict[str, Tensor]
+    driving_force: Tensor
+    starts: Tensor
+
+    def chunk(self, envs: slice, steps: slice, source: str, group: int) -> WalkChunk:
+        block = {k: v[envs, steps] for k, v in self.states.items()}
+        n, length = self.starts[envs, steps].shape
+        state = self.state_type(**{k: v.reshape(-1) for k, v in block.items()})
+        frames = self.dynamics.render(state, self.params).to(torch.float32).reshape(n, length, -1)
+        force = self.driving_force[envs, steps]
+        return WalkChunk(frames, force, self.starts[envs, steps], source, group, steps.start)
+
+
+@torch.no_grad()
+def _record(
+    env: Any, walk: Any, obs: Tensor, info: dict[str, Any], steps: int
+) -> tuple[dict[str, Tensor], Tensor, Tensor]:
+    """``steps`` steps of ``walk`` in ``env``, recording the state, driving force and
+    episode start before each action (as ``collect`` records its frames)."""
+    b = env.num_envs
+    names = [f.name for f in dataclasses.fields(env.state)]
+    states = {k: [] for k in names}
+    force = torch.empty(b, steps, len(env.driving_force_names), device=env.device)
+    starts = torch.empty(b, steps, device=env.device, dtype=torch.bool)
+    for t in range(steps):
+        state = env.state
+        for k in names:
+            states[k].append(getattr(state, k).clone())
+        force[:, t] = env.driving_force
+        starts[:, t] = info["episode_starts"]
+        action = torch.as_tensor(walk(obs, env), device=env.device, dtype=env.dtype)
+        obs, _, _, _, info = env.step(action)
+    return {k: torch.stack(v, 1) for k, v in states.items()}, force, starts
 
 
 @torch.no_grad()
