@@ -94,11 +94,15 @@ def test_config_builds_hsfa_from_the_task_frame_shape():
         experiment("task=pong", "features=hsfa", "features.stack.features=[[8]]")
 
 
+#: a little noise keeps the small test fits well conditioned (float32 comparisons)
+NOISY = {"input_noise_std": 0.01, "noise_std": 0.01}
+
+
 def test_fused_forward_equals_layer_by_layer():
     """HierarchicalSFA's forward (switchboard + SFA as one strided convolution) gives what
     the layers give one by one, with autograd, and falls back where it cannot fuse."""
     data = small_pong(20, frames=1600)
-    stack = ts.fit(ts.hsfa_stack((20, 20), seed=1, field=4, stride=2, top_layers=2), data.frames)
+    stack = ts.fit(ts.hsfa_stack((20, 20), seed=1, field=4, stride=2, top_layers=2, **NOISY), data.frames)
     assert all(m.regular for m in stack if isinstance(m, ts.Switchboard))
     plain = torch.nn.Sequential(*stack)  # the same layers, no fusion
     with torch.no_grad():
@@ -109,7 +113,7 @@ def test_fused_forward_equals_layer_by_layer():
     stack(x).sum().backward()
     assert x.grad is not None and float(x.grad.abs().sum()) > 0
     irregular = ts.fit(
-        ts.hsfa_stack((20, 20), seed=1, field=6, stride=4, top_layers=2), data.frames
+        ts.hsfa_stack((20, 20), seed=1, field=6, stride=4, top_layers=2, **NOISY), data.frames
     )
     assert not irregular[1].regular  # (20 - 6) % 4 != 0: the gather path
     with torch.no_grad():

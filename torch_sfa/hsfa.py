@@ -44,8 +44,8 @@ class HsfaLevel:
         return (len(field_offsets(h, fh, s)), len(field_offsets(w, fw, s)), self.out)
 
 
-#: (reduce, out) slow features per field at levels 1, 2, 3 and above
-LEVEL_FEATURES: tuple[tuple[int, int], ...] = ((8, 16), (16, 32), (32, 32))
+#: (reduce, out) slow features per field at level 1, then at level 2 and above
+LEVEL_FEATURES: tuple[tuple[int, int], ...] = ((8, 16), (16, 32))
 
 
 def _features_of(owner: str, features: Sequence[Sequence[int]]) -> list[tuple[int, int]]:
@@ -147,8 +147,8 @@ def hsfa_stack(
     top_grid: int = 4,
     top_layers: int = 4,
     degree: int = 2,
-    input_noise_std: float = 0.01,
-    noise_std: float = 0.01,
+    input_noise_std: float = 0.0,
+    noise_std: float = 0.0,
     shared: bool = True,
     channels_first: bool = False,
     matmul_dtype: str = "float32",
@@ -161,11 +161,14 @@ def hsfa_stack(
     (top_layers - 1), giving ``(..., T, out_features)``.
 
     Noise (``relative="feature"``): ``input_noise_std`` x the RMS pixel std on the frames,
-    ``noise_std`` x the RMS std (1% of the unit-variance SFA outputs) before every later
-    switchboard and expansion; with a seed, the i-th Noise uses seed + i. Every SFA keeps
-    at most its count (``clip=True``). ``shared=False`` fits separate weights per field
-    (`FieldSFA`) instead of one set pooled over positions. ``matmul_dtype`` is the dtype of
-    the SFAs' chunk products ("float32": about half the fit time, see `SFA`).
+    ``noise_std`` x the RMS std before every later switchboard and expansion; with a seed,
+    the i-th Noise uses seed + i. Both default to 0 (the layers stay, as identities): the
+    SFAs' rank rule already keeps the solves well posed, noise-free fields gave the best
+    ball x at 50x50 of the settings tried (docs/results.md), and a streamed fit would draw
+    the noise again on every pass. Every SFA keeps at most its count (``clip=True``).
+    ``shared=False`` fits separate weights per field (`FieldSFA`) instead of one set
+    pooled over positions. ``matmul_dtype`` is the dtype of the SFAs' chunk products
+    ("float32": about half the fit time, see `SFA`).
     """
     owner = "hsfa_stack"
     seed = check_seed(owner, "seed", seed)

@@ -215,3 +215,17 @@ def test_forward_rows_is_forward_in_row_major():
     rows = sfa.forward_rows(x)
     assert rows.is_contiguous() and not sfa(x).is_contiguous()
     torch.testing.assert_close(rows, sfa(x))
+
+
+@pytest.mark.parametrize("layer", [ts.SFA, ts.FieldSFA])
+def test_float32_products_drop_their_rounding_null_space(layer):
+    """Fewer samples than features: with float32 products the null space comes out at
+    ~1e-7 of the largest eigenvalue, not 0; the solve must drop it (solve_tol), not
+    whiten it into huge weights."""
+    x = slow_signals(1, 60, 90, seed=7).float()[:, None]  # one field: (1, 1, 60, 90)
+    fitted = layer(None, clip=True, matmul_dtype=torch.float32).fit(x)
+    assert int(fitted.rank_deficit.min()) >= 90 - 59
+    y = fitted(x).double()
+    assert bool(torch.isfinite(y).all())
+    var = y.reshape(-1, y.shape[-1]).var(0, correction=0)
+    torch.testing.assert_close(var, torch.ones_like(var), rtol=1e-3, atol=1e-3)

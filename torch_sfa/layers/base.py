@@ -15,6 +15,9 @@ from .arguments import check_choice, check_fraction, check_out_features
 from .data import SUPPORTED_DTYPES, as_sequences, check_data, check_starts, iter_chunks
 from .linalg import Projector
 
+#: the smallest relative eigenvalue kept with float32 chunk products (see `solve_tol`)
+FLOAT32_PRODUCT_TOL = 1e-6
+
 #: the methods `torch_sfa.fit` calls on a layer it fits, in this order per layer
 FIT_METHODS = ("reset", "partial_fit", "finalize")
 
@@ -247,6 +250,16 @@ class ProjectionLayer(FitLayer):
         self.clip = bool(clip)
         self.rank_tol = check_fraction(name, "rank_tol", rank_tol)
         self._projector: tuple[tuple, Tensor, Tensor, Projector] | None = None  # _project
+
+    @property
+    def solve_tol(self) -> float:
+        """The relative eigenvalue threshold the solve uses: ``rank_tol``, raised to
+        ``FLOAT32_PRODUCT_TOL`` with float32 chunk products, whose rounding (~1e-7 of the
+        largest eigenvalue) would otherwise pass for directions (e.g. fewer samples than
+        features: the null space comes out at ~1e-7, not 0, and whitening blows it up)."""
+        if getattr(self, "matmul_dtype", torch.float64) == torch.float32:
+            return max(self.rank_tol, FLOAT32_PRODUCT_TOL)
+        return self.rank_tol
 
     def _use_products(self, matmul_dtype: torch.dtype, deficit_shape: tuple[int, ...] = ()) -> None:
         """Set ``matmul_dtype`` (the dtype of the chunk products, see `Moments`) and register

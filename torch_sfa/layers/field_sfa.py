@@ -157,7 +157,7 @@ class FieldSFA(SFA):
         scale = torch.where(live, var.clamp_min(1e-300).rsqrt(), torch.zeros_like(var))
         corr = cov * scale[:, :, None] * scale[:, None, :]
         evals, evecs = torch.linalg.eigh(corr)
-        kept = evals > self.rank_tol * evals[:, -1:]
+        kept = evals > self.solve_tol * evals[:, -1:]
         ranks = kept.sum(1)
         rank = int(ranks.min())
         width = cov.shape[-1]

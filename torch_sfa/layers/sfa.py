@@ -125,7 +125,7 @@ class SFA(ProjectionLayer):
                 "or a sequence boundary"
             )
         mean, cov = st.moments.mean_cov()
-        sphere = Sphere.of(cov, self.rank_tol, name)
+        sphere = Sphere.of(cov, self.solve_tol, name)
         deficit = sphere.deficit
         k = output_count(name, self.out_features, sphere.rank, deficit, cov.shape[0], self.clip)
         dvals, dvecs = slowest(sphere.reduce(symmetric(st.dscatter) / st.nd), k)

@@ -49,7 +49,7 @@ class _CovarianceLayer(ProjectionLayer):
     def _solve(self) -> None:
         name = type(self).__name__
         mean, cov = self._stats.moments.mean_cov()
-        vecs, vals, deficit = whitener(cov, self.rank_tol, name)
+        vecs, vals, deficit = whitener(cov, self.solve_tol, name)
         k = output_count(name, self.out_features, vals.numel(), deficit, cov.shape[0], self.clip)
         self.mean = mean
         self.explained_variance = vals[:k]
