@@ -102,7 +102,9 @@ def test_fused_forward_equals_layer_by_layer():
     """HierarchicalSFA's forward (switchboard + SFA as one strided convolution) gives what
     the layers give one by one, with autograd, and falls back where it cannot fuse."""
     data = small_pong(20, frames=1600)
-    stack = ts.fit(ts.hsfa_stack((20, 20), seed=1, field=4, stride=2, top_layers=2, **NOISY), data.frames)
+    stack = ts.fit(
+        ts.hsfa_stack((20, 20), seed=1, field=4, stride=2, top_layers=2, **NOISY), data.frames
+    )
     assert all(m.regular for m in stack if isinstance(m, ts.Switchboard))
     plain = torch.nn.Sequential(*stack)  # the same layers, no fusion
     with torch.no_grad():
