@@ -38,6 +38,9 @@ from .layers.data import Chunk, check_nonempty, check_starts, is_stream_factory,
 from .layers.fields import can_project, rows_before_join
 from .layers.noise import Noise
 
+#: `fit` keeps a stream's prefix output in memory once it fits this (see `fit`)
+CACHE_BYTES = 1 << 30
+
 #: leaf types that keep training mode during `fit` (everything else not fitted runs in eval)
 TRAIN_DURING_FIT: tuple[type[nn.Module], ...] = (Noise, nn.modules.dropout._DropoutNd)
 
@@ -96,6 +99,7 @@ def fit(
     *,
     episode_starts: Any = None,
     on_layer: Callable[[int, nn.Module], None] | None = None,
+    cache_bytes: int = CACHE_BYTES,
 ) -> nn.Module:
     """Fit `module` (an nn.Sequential, possibly nested, or a single layer) layer by layer.
 
@@ -106,7 +110,11 @@ def fit(
     returning a fresh iterable of chunks; a chunk is a tensor or a (tensor, episode_starts)
     pair. In-memory data is propagated once (each chunk is replaced by the current layer's
     output); a stream is re-run through the fitted prefix for every fittable layer, so
-    memory stays one chunk plus statistics. Returns the module in eval mode.
+    memory stays one chunk plus statistics, until the input of a fittable layer (the fitted
+    prefix's output for the whole stream) fits ``cache_bytes``: it is then kept in memory
+    and the rest is fitted as in-memory data (e.g. a hierarchical network's top, whose
+    input is small but whose prefix is the whole hierarchy); 0 never keeps it. Returns the
+    module in eval mode.
     ``on_layer(i, layer)`` is called after each fittable layer is fitted (e.g. to count
     layers in a progress bar); ``i`` is the layer's index among the leaves.
     """
@@ -139,7 +147,7 @@ def fit(
     try:
         with fitting_mode():
             if stream:
-                _fit_stream(layers, fittable, data, done)
+                _fit_stream(layers, fittable, data, done, cache_bytes)
             else:
                 _fit_in_memory(layers, fittable, chunks, done)
     except BaseException:
@@ -164,14 +172,50 @@ def _fit_in_memory(
                 chunks[j] = _apply(m, x, s)  # drop our reference to the input chunk
 
 
-def _fit_stream(layers: list[nn.Module], fittable: list[int], factory: Any, done: Any) -> None:
+def _fit_stream(
+    layers: list[nn.Module], fittable: list[int], factory: Any, done: Any, cache_bytes: int
+) -> None:
     noises = [n for m in layers for n in m.modules() if isinstance(n, Noise)]
-    for i in fittable:
+
+    def fresh(prefix: list[nn.Module]) -> Iterator[Chunk]:
         for n in noises:  # every pass draws the first pass's noise (see the module docstring)
             n.reseed()
+        return _through(prefix, iter_chunks("fit", factory))
+
+    chunks_per_pass = 0
+    for pos, i in enumerate(fittable):
+        if (
+            cache_bytes > 0
+            and chunks_per_pass
+            and _kept_bytes(fresh(layers[:i]), chunks_per_pass) <= cache_bytes
+        ):
+            kept = list(fresh(layers[:i]))
+            rest = [j - i for j in fittable[pos:]]
+            _fit_in_memory(layers[i:], rest, kept, lambda j, m, i=i: done(j + i, m))
+            return
         m = layers[i]
-        _fit_layer(m, _through(layers[:i], iter_chunks("fit", factory)))
+        counted = _counting(fresh(layers[:i]))
+        _fit_layer(m, counted)
+        chunks_per_pass = counted.count
         done(i, m)
+
+
+class _counting:
+    """An iterator of chunks that counts them."""
+
+    def __init__(self, chunks: Iterator[Chunk]) -> None:
+        self.chunks, self.count = chunks, 0
+
+    def __iter__(self) -> Iterator[Chunk]:
+        for chunk in self.chunks:
+            self.count += 1
+            yield chunk
+
+
+def _kept_bytes(chunks: Iterator[Chunk], count: int) -> int:
+    """About the bytes of ``count`` chunks like the first of ``chunks``."""
+    x, _ = next(iter(chunks))
+    return x.numel() * x.element_size() * count
 
 
 def _through(prefix: list[nn.Module], chunks: Iterable[Chunk]) -> Iterator[Chunk]:

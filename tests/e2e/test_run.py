@@ -51,10 +51,13 @@ def test_outputs_exist(finished):
         "eta_features",
         "eta_driving_force",
         "fit_seconds",
+        "sfa_seconds",
+        "frames_collected",
         "rl_seconds",
         "env_steps_per_s",
     ):
         assert key in saved, key
+    assert saved["sfa_seconds"] >= saved["fit_seconds"] > 0
     assert saved["final_reward"] == pytest.approx(metrics["final_reward"])
     assert set(saved["correlation"]) == {"ball_x", "ball_y", "dir_x", "dir_y", "paddle_y"}
     for c in saved["correlation"].values():

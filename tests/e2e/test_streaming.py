@@ -24,7 +24,7 @@ from torch_sfa.experiment.walk_stream import MIB, MIN_BLOCK_STEPS, WalkChunk, pl
 from .conftest import compose_cfg, tiny_cfg
 
 #: metrics.json keys that measure time or the machine, not the result
-TIMING = {"fit_seconds", "rl_seconds", "env_steps_per_s", "torch_threads"}
+TIMING = {"fit_seconds", "sfa_seconds", "rl_seconds", "env_steps_per_s", "torch_threads"}
 PIXELS = 25  # the tiny task: 5x5 Pong
 
 

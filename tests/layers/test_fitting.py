@@ -31,10 +31,14 @@ def test_stream_equals_in_memory_and_reruns_prefix():
         calls.append(1)
         return ((x[a : a + 200], starts[a : a + 200]) for a in range(0, 600, 200))
 
-    streamed = fit(_stack(), stream)
+    streamed = fit(_stack(), stream, cache_bytes=0)
     memory = fit(_stack(), [x[:200], x[200:400], x[400:]], episode_starts=list(starts.split(200)))
     assert len(calls) == 2  # once per fittable layer
     torch.testing.assert_close(streamed(x), memory(x))
+    calls.clear()
+    kept = fit(_stack(), stream)  # the second layer's input (600 x 5 floats) fits the cache
+    assert len(calls) == 3  # the first layer's pass, a one-chunk size probe, the kept pass
+    torch.testing.assert_close(kept(x), memory(x))
 
 
 def test_noise_acts_while_fitting_only():

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import logging
+import time
 import warnings
 from pathlib import Path
 from typing import Any
@@ -96,10 +97,13 @@ def _run_locked(exp: Experiment, out: Path) -> dict[str, Any]:
     try:
         if ckpt is not None:
             analysis = SfaAnalysis.from_state_dict(ckpt["analysis"])
+            sfa_seconds = None  # measured by the run that fitted it
             features = restore_features(exp, ckpt["pipeline"])
             log.info("resuming from %s (generation %d)", ckpt_path, done_generations)
         else:
+            t0 = time.perf_counter()
             features, analysis = run_sfa_phase(exp)
+            sfa_seconds = time.perf_counter() - t0
         if purge_step is None:
             tb.log_config(writer, exp.config)
             tb.log_analysis(writer, analysis)
@@ -147,7 +151,12 @@ def _run_locked(exp: Experiment, out: Path) -> dict[str, Any]:
             return {"interrupted": True, "episodes_done": done, "checkpoint": str(out)}
 
         metrics = summarize(rl.history, analysis)
-        metrics.update(device=str(exp.device), torch_threads=torch.get_num_threads())
+        metrics.update(
+            device=str(exp.device),
+            torch_threads=torch.get_num_threads(),
+            sfa_seconds=sfa_seconds,  # collect + fit + analysis (null after a resume)
+            frames_collected=analysis.frames_collected,
+        )
         (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
         scores = {k: metrics[k] for k in ("final_reward", "last10_reward", "best_reward")}
         tb.log_hparams(writer, exp.hparams, scores)
