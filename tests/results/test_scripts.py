@@ -2,6 +2,7 @@
 phases (benchmarks/results_sfa_tables.py, benchmarks/results_ceiling.py)."""
 
 import importlib.util
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -64,3 +65,19 @@ def test_ceiling_reads_a_train_py_run(tmp_path):
     script = [sys.executable, "benchmarks/results_ceiling.py", str(run), "--episodes", "8"]
     out = subprocess.run(script, cwd=ROOT, check=True, capture_output=True, text=True).stdout
     assert "linear imitation of the tracker: R^2" in out and "the run's search" in out
+
+
+def test_results_hsfa_prints_what_train_py_wrote(tmp_path):
+    """results_hsfa.py runs train.py per size (its own process, peak RSS from wait4) and
+    prints the job's metrics.json."""
+    cmd = [sys.executable, "benchmarks/results_hsfa.py", "--sizes", "12", "--out", str(tmp_path)]
+    cmd += ["--", "experiment=smoke", "features.stack.field=4", "features.stack.stride=2"]
+    out = subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True, text=True).stdout
+    run = tmp_path / "hsfa_12x12_seed0"
+    metrics = json.loads((run / "metrics.json").read_text())
+    row = next(line for line in out.splitlines() if line.startswith("| 12x12 |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[1] == f"{metrics['fit_seconds']:.1f}"
+    assert cells[4] == f"{metrics['sfa_seconds']:.0f}"
+    assert 0 < float(cells[6]) < 8  # peak RSS of the job, GB
+    assert cells[7] == f"{abs(metrics['correlation']['ball_x']['corr']):.3f}"
