@@ -145,7 +145,7 @@ def hsfa_stack(
     level_stride: int = 2,
     features: Sequence[Sequence[int]] = LEVEL_FEATURES,
     top_grid: int = 4,
-    top_layers: int = 4,
+    top_layers: int = 3,
     degree: int = 2,
     input_noise_std: float = 0.0,
     noise_std: float = 0.0,
