@@ -2,9 +2,11 @@
 standard network for frames too large for flat SFA, `hsfa_stack`, and its plan.
 
 A level cuts its input grid into overlapping receptive fields (`Switchboard`) and runs
-the thesis block Noise -> SFA -> Noise -> PolynomialExpansion -> SFA in every field, one
-set of weights for all fields (statistics pooled over positions) or separate weights
-(`FieldSFA`); `JoinFields` makes the fields' outputs the grid of the next level. Levels
+the thesis block Noise -> SFA -> Noise -> PolynomialExpansion -> SFA in every field as
+`FieldSFA`: each field's own mean and one projection for all fields, fitted on the
+within-field statistics (``shared=True``: weight sharing without the position codes that
+pooling raw fields learns, see `FieldSFA`), or separate weights per field; `JoinFields`
+makes the fields' outputs the grid of the next level. Levels
 are added until the grid has at most ``top_grid`` cells per side; a flat thesis stack on
 the last grid gives the ``out_features`` slow features. The plan (`hsfa_plan`) is a pure
 function of the image shape and the settings, so benchmarks can build the same network
@@ -166,9 +168,9 @@ def hsfa_stack(
     SFAs' rank rule already keeps the solves well posed, noise-free fields gave the best
     ball x at 50x50 of the settings tried (docs/results.md), and a streamed fit would draw
     the noise again on every pass. Every SFA keeps at most its count (``clip=True``).
-    ``shared=False`` fits separate weights per field (`FieldSFA`) instead of one set
-    pooled over positions. ``matmul_dtype`` is the dtype of the SFAs' chunk products
-    ("float32": about half the fit time, see `SFA`).
+    The field SFAs are `FieldSFA` with per-field means and one projection
+    (``shared=True``) or separate weights per field (``shared=False``). ``matmul_dtype``
+    is the dtype of the SFAs' chunk products ("float32": about half the fit time).
     """
     owner = "hsfa_stack"
     seed = check_seed(owner, "seed", seed)
@@ -201,8 +203,8 @@ def hsfa_stack(
         return Noise(std, relative="feature", seed=None if seed is None else seed + i)
 
     def sfa(k: int, fields: bool = True) -> nn.Module:
-        if fields and not shared:
-            return FieldSFA(k, clip=True, matmul_dtype=dtype)
+        if fields:  # per-field means; one projection (shared) or one per field
+            return FieldSFA(k, clip=True, matmul_dtype=dtype, shared=shared)
         return SFA(k, clip=True, matmul_dtype=dtype)
 
     mods: list[nn.Module] = []

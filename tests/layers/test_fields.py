@@ -229,3 +229,46 @@ def test_float32_products_drop_their_rounding_null_space(layer):
     assert bool(torch.isfinite(y).all())
     var = y.reshape(-1, y.shape[-1]).var(0, correction=0)
     torch.testing.assert_close(var, torch.ones_like(var), rtol=1e-3, atol=1e-3)
+
+
+def test_shared_field_sfa_is_sfa_on_per_field_centred_fields():
+    """FieldSFA(shared=True): each field's own mean, one projection from the within-field
+    statistics = SFA on the fields after centring each field (as independent sequences)."""
+    sb = ts.Switchboard((6, 6), 3, 3)
+    x = slow_signals(3, 200, 36, seed=8)
+    starts = torch.zeros(3, 200, dtype=torch.bool)
+    starts[2, 90] = True
+    fields = sb(x)
+    layer = ts.FieldSFA(4, shared=True).fit(fields, sb.transform_starts(starts))
+    centred = fields - fields.mean((0, 2), keepdim=True)
+    ref = ts.SFA(4).fit(centred, sb.transform_starts(starts))
+    torch.testing.assert_close(layer.projection, ref.projection, rtol=1e-8, atol=1e-10)
+    torch.testing.assert_close(layer.delta, ref.delta, rtol=1e-8, atol=1e-12)
+    torch.testing.assert_close(layer(fields), ref(centred), rtol=1e-8, atol=1e-9)
+    assert layer.mean.shape == (4, 9) and layer.projection.shape == (9, 4)
+
+
+def test_shared_field_sfa_ignores_codes_of_position():
+    """A field-dependent constant (a wall in some fields) is the slowest direction of the
+    raw pooled fields (plain SFA after a Switchboard); per-field means remove it."""
+    sb = ts.Switchboard((6, 6), 3, 3)
+    x = slow_signals(2, 300, 36, seed=9)
+    x[..., :3] += 50.0  # the top-left field's first row: a constant 'wall'
+    fields = sb(x)
+    pooled = ts.SFA(1).fit(fields)
+    per_field = ts.FieldSFA(1, shared=True).fit(fields)
+    slow = ts.SFA(1).fit(fields - fields.mean((0, 2), keepdim=True))
+    assert float(pooled.delta[0]) < 1e-3  # the position code: no temporal change
+    torch.testing.assert_close(per_field.delta, slow.delta, rtol=1e-8, atol=1e-12)
+    assert float(per_field.delta[0]) > 20 * float(pooled.delta[0])
+
+
+def test_switchboard_projects_with_per_field_means():
+    sb = ts.Switchboard((8, 8), 4, 2)
+    x = slow_signals(2, 100, 64, seed=10)
+    layer = ts.FieldSFA(3, shared=True).fit(sb(x))
+    from torch_sfa.layers.fields import can_project
+
+    assert can_project(sb, layer, x)
+    torch.testing.assert_close(sb.project(x, layer), layer(sb(x)), rtol=1e-9, atol=1e-9)
+    assert not can_project(sb, ts.FieldSFA(3).fit(sb(x)), x)  # separate weights: no conv

@@ -8,7 +8,7 @@ import torch
 from torch import Tensor
 
 from .base import FitStats
-from .linalg import fix_signs, output_count
+from .linalg import Sphere, fix_signs, output_count, slowest
 from .sfa import SFA
 
 #: time steps are processed in blocks of about this many elements (matmul_dtype copies)
@@ -53,8 +53,18 @@ class FieldSFA(SFA):
     every field whatever its rank. All fields give the same K outputs: ``out_features``,
     at most the smallest usable rank over fields with ``clip=True`` (else an error).
 
-    Takes SFA's arguments. Buffers: ``mean`` (P, D), ``projection`` (P, D, K), ``delta``
-    (P, K) ascending per field, ``rank_deficit`` (P,).
+    ``shared=True`` keeps each field's own mean but fits one projection for all fields,
+    on the within-field statistics (the mean over fields of each field's covariance; the
+    pooled differences): weights shared over positions as in MDP's ``CloneLayer``, without
+    its failure mode. A plain `SFA` after a Switchboard pools the raw fields, so a
+    direction that only tells the positions apart (a wall in some fields, background in
+    others: constant in time, different between fields) has variance but no temporal
+    change, and comes out as the slowest feature; deep hierarchies then pass position
+    codes instead of the scene (seen at 200x200 Pong: every correlation below 0.03).
+
+    Takes SFA's arguments and ``shared``. Buffers: ``mean`` (P, D), ``projection``
+    (P, D, K) (shared: (D, K)), ``delta`` (P, K) ascending per field (shared: (K,)),
+    ``rank_deficit`` (P,) (shared: ()).
     """
 
     _fitted = ("mean", "projection", "delta", "rank_deficit")
@@ -62,6 +72,18 @@ class FieldSFA(SFA):
     _stats: FieldSFAStats | None
 
     _chunk_fields = 0  # P of the chunk partial_fit is adding
+
+    def __init__(
+        self,
+        out_features: int | None = None,
+        *,
+        clip: bool = False,
+        rank_tol: float = 1e-10,
+        matmul_dtype: torch.dtype = torch.float64,
+        shared: bool = False,
+    ) -> None:
+        super().__init__(out_features, clip=clip, rank_tol=rank_tol, matmul_dtype=matmul_dtype)
+        self.shared = bool(shared)
 
     # -- shape ------------------------------------------------------------------------
     @property
@@ -138,6 +160,9 @@ class FieldSFA(SFA):
         _bgram(st.dscatter, dx.reshape(p, -1, d))
 
     def _solve(self) -> None:
+        if self.shared:
+            self._solve_shared()
+            return
         st = self._stats
         name = type(self).__name__
         if bool((st.nd == 0).any()):
@@ -179,6 +204,25 @@ class FieldSFA(SFA):
         self.delta = dvals[:, :k].clamp_min(0)
         self.rank_deficit = (width - ranks).to(torch.long)
 
+    def _solve_shared(self) -> None:
+        """One projection from the within-field covariance and the pooled differences."""
+        st = self._stats
+        name = type(self).__name__
+        m = st.sum / st.n
+        cov = (st.scatter / st.n - m[:, :, None] * m[:, None, :]).mean(0)
+        nd = float(st.nd.sum())
+        if nd == 0:
+            raise ValueError(f"{name}: no time differences to fit")
+        sphere = Sphere.of(cov, self.solve_tol, name)
+        width = cov.shape[0]
+        k = output_count(name, self.out_features, sphere.rank, sphere.deficit, width, self.clip)
+        dcov = symmetric_of(st.dscatter.sum(0)) / nd
+        dvals, dvecs = slowest(sphere.reduce(dcov), k)
+        self.mean = st.shift + m
+        self.projection = fix_signs(sphere.expand(dvecs))
+        self.delta = dvals[:k].clamp_min(0)
+        self.rank_deficit = torch.tensor(sphere.deficit, device=m.device)
+
     # -- forward ------------------------------------------------------------------------
     def forward(self, x: Tensor) -> Tensor:
         x = self._check_forward(x)
@@ -192,4 +236,10 @@ class FieldSFA(SFA):
         return (x - mean) @ self.projection.to(x.dtype)
 
     def extra_repr(self) -> str:
-        return f"fields={self.fields}, {super().extra_repr()}"
+        shared = ", shared=True" if self.shared else ""
+        return f"fields={self.fields}{shared}, {super().extra_repr()}"
+
+
+def symmetric_of(a: Tensor) -> Tensor:
+    """(a + a^T) / 2: the batched scatters are full products, symmetric up to rounding."""
+    return (a + a.T) * 0.5

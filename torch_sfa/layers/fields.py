@@ -164,14 +164,17 @@ class Switchboard(nn.Module):
         proj = layer.projection.to(x.dtype)  # (fh*fw*c, K), features in (fh, fw, c) order
         k = proj.shape[1]
         weight = proj.T.reshape(k, fh, fw, c).permute(0, 3, 1, 2)
-        bias = -(layer.mean.to(proj.dtype) @ proj)
+        bias = -(layer.mean.to(proj.dtype) @ proj)  # (K,), or (P, K) for per-field means
         if self.channels_first:
             img = x.reshape(-1, c, h, w)
         else:
             img = x.reshape(-1, h, w, c).permute(0, 3, 1, 2)
         steps = (_step(self._offsets[0]), _step(self._offsets[1]))
-        y = torch.nn.functional.conv2d(img, weight, bias, stride=steps)  # (L*T, K, rows, cols)
+        shared_bias = bias if bias.ndim == 1 else None
+        y = torch.nn.functional.conv2d(img, weight, shared_bias, stride=steps)  # (L*T, K, r, c)
         y = y.reshape(-1, t, k, self.fields).permute(0, 3, 1, 2)  # (L, P, T, K)
+        if shared_bias is None:
+            y = y + bias[:, None, :]
         return y.reshape(*x.shape[:-2], self.fields, t, k)
 
     def transform_starts(self, starts: Tensor) -> Tensor:
@@ -206,11 +209,14 @@ class JoinFields(nn.Module):
 
 def can_project(layer: nn.Module, after: nn.Module | None, x: Tensor) -> bool:
     """Whether ``after(layer(x))`` may run as ``layer.project(x, after)``: a regular
-    Switchboard, then a fitted shared projection (not `FieldSFA`) of its fields' width
+    Switchboard, then a fitted shared projection (SFA, or FieldSFA(shared=True) with its
+    per-field means; not separate weights) of its fields' width
     whose mean folds into a bias without losing precision in x's dtype."""
     from .field_sfa import FieldSFA
 
-    if not (isinstance(layer, Switchboard) and layer.regular) or isinstance(after, FieldSFA):
+    if not (isinstance(layer, Switchboard) and layer.regular):
+        return False
+    if isinstance(after, FieldSFA) and not (after.shared and after.is_fitted):
         return False
     if not (isinstance(after, ProjectionLayer) and after.is_fitted):
         return False
