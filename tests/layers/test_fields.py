@@ -272,3 +272,19 @@ def test_switchboard_projects_with_per_field_means():
     assert can_project(sb, layer, x)
     torch.testing.assert_close(sb.project(x, layer), layer(sb(x)), rtol=1e-9, atol=1e-9)
     assert not can_project(sb, ts.FieldSFA(3).fit(sb(x)), x)  # separate weights: no conv
+
+
+@pytest.mark.parametrize("shared", [False, True])
+@pytest.mark.parametrize("block", [10**9, 2000, 50])
+def test_field_sfa_blocks_give_the_same_statistics(monkeypatch, shared, block):
+    """Blocks of whole fields, or time blocks when one field exceeds the block: the same fit."""
+    import torch_sfa.layers.field_sfa as field_sfa
+
+    fields = ts.Switchboard((6, 6), 3, 3)(slow_signals(3, 150, 36, seed=11))
+    starts = torch.zeros(3, 4, 150, dtype=torch.bool)
+    starts[1, :, 70] = True
+    ref = ts.FieldSFA(3, shared=shared).fit(fields, starts)
+    monkeypatch.setattr(field_sfa, "_BLOCK_ELEMENTS", block)
+    got = ts.FieldSFA(3, shared=shared).fit(fields, starts)
+    torch.testing.assert_close(got.projection, ref.projection, rtol=1e-9, atol=1e-11)
+    torch.testing.assert_close(got.delta, ref.delta, rtol=1e-9, atol=1e-12)

@@ -129,35 +129,44 @@ class FieldSFA(SFA):
         n, t, d = x.shape
         x4 = x.reshape(n // p, p, t, d)
         s4 = None if starts is None else starts.reshape(n // p, p, t)
-        step = max(2, _BLOCK_ELEMENTS // max(1, n * d))
+        self._stats.n += (n // p) * t  # every field gets the same samples
+        per = _BLOCK_ELEMENTS // max(1, (n // p) * t * d)
+        if per >= 1:  # blocks of whole fields (their statistics are separate)
+            for f in range(0, p, per):
+                fs = slice(f, min(f + per, p))
+                s = None if s4 is None else s4[:, fs]
+                self._accumulate_block(x4[:, fs], s, skip_first=False, fields=fs)
+            return
+        step = max(2, _BLOCK_ELEMENTS // max(1, n * d))  # one field is too big: time blocks
         for a in range(0, t, step):
             a0 = max(a - 1, 0)  # one step of overlap for the difference at a
             b = min(a + step, t)
-            self._accumulate_block(
-                x4[:, :, a0:b], None if s4 is None else s4[:, :, a0:b], skip_first=a0 < a
-            )
+            s = None if s4 is None else s4[:, :, a0:b]
+            self._accumulate_block(x4[:, :, a0:b], s, skip_first=a0 < a, fields=slice(0, p))
 
-    def _accumulate_block(self, x: Tensor, starts: Tensor | None, skip_first: bool) -> None:
+    def _accumulate_block(
+        self, x: Tensor, starts: Tensor | None, skip_first: bool, fields: slice
+    ) -> None:
+        """Add x (M, P', T, D), the fields ``fields``, to their statistics."""
         st = self._stats
         m, p, t, d = x.shape
-        shift = st.shift.to(self.matmul_dtype)[:, None, :]
+        shift = st.shift[fields].to(self.matmul_dtype)[:, None, :]
         xs = x.to(self.matmul_dtype).transpose(0, 1).reshape(p, m * t, d) - shift
         xs = xs.view(p, m, t, d)
         own = xs[:, :, 1:] if skip_first else xs
         own2 = own.reshape(p, -1, d)
-        st.n += own2.shape[1]
-        st.sum += own2.sum(1).to(torch.float64)
-        _bgram(st.scatter, own2)
+        st.sum[fields] += own2.sum(1).to(torch.float64)
+        _bgram(st.scatter[fields], own2)
         if t < 2:
             return
-        dx = xs[:, :, 1:] - xs[:, :, :-1]  # (P, M, T-1, D)
+        dx = xs[:, :, 1:] - xs[:, :, :-1]  # (P', M, T-1, D)
         if starts is None:
-            st.nd += m * (t - 1)
+            st.nd[fields] += m * (t - 1)
         else:
-            keep = ~starts[:, :, 1:].transpose(0, 1)  # (P, M, T-1)
+            keep = ~starts[:, :, 1:].transpose(0, 1)  # (P', M, T-1)
             dx = dx * keep[..., None].to(dx.dtype)
-            st.nd += keep.sum((1, 2)).to(torch.float64)
-        _bgram(st.dscatter, dx.reshape(p, -1, d))
+            st.nd[fields] += keep.sum((1, 2)).to(torch.float64)
+        _bgram(st.dscatter[fields], dx.reshape(p, -1, d))
 
     def _solve(self) -> None:
         if self.shared:
