@@ -8,7 +8,7 @@ import torch
 from torch import Tensor
 
 from .base import FitStats
-from .linalg import Sphere, fix_signs, output_count, slowest
+from .linalg import Sphere, fix_signs, fold_is_safe, output_count, slowest
 from .sfa import SFA
 
 #: time steps are processed in blocks of about this many elements (matmul_dtype copies)
@@ -241,8 +241,15 @@ class FieldSFA(SFA):
                 f"{type(self).__name__}: fitted on {self.fields} fields (dim -3), got "
                 f"input of shape {tuple(x.shape)}"
             )
+        proj = self.projection.to(x.dtype)
+        if self.shared and (x.dtype == torch.float64 or fold_is_safe(self.mean, self.projection)):
+            # one GEMM over all fields (a feature-major x is read in place), then the
+            # per-field bias -mean_p @ P
+            bias = -(self.mean.to(proj.dtype) @ proj)  # (P, K)
+            y = torch.mm(x.reshape(-1, x.shape[-1]), proj).view(*x.shape[:-1], proj.shape[1])
+            return y + bias[:, None, :]
         mean = self.mean.to(x.dtype)[:, None, :]
-        return (x - mean) @ self.projection.to(x.dtype)
+        return (x - mean) @ proj
 
     def extra_repr(self) -> str:
         shared = ", shared=True" if self.shared else ""
