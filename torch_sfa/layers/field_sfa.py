@@ -8,7 +8,7 @@ import torch
 from torch import Tensor
 
 from .base import FitStats
-from .linalg import Sphere, fix_signs, fold_is_safe, output_count, slowest
+from .linalg import fix_signs, fold_is_safe, output_count
 from .sfa import SFA
 
 #: time steps are processed in blocks of about this many elements (matmul_dtype copies)
@@ -222,15 +222,7 @@ class FieldSFA(SFA):
         nd = float(st.nd.sum())
         if nd == 0:
             raise ValueError(f"{name}: no time differences to fit")
-        sphere = Sphere.of(cov, self.solve_tol, name)
-        width = cov.shape[0]
-        k = output_count(name, self.out_features, sphere.rank, sphere.deficit, width, self.clip)
-        dcov = symmetric_of(st.dscatter.sum(0)) / nd
-        dvals, dvecs = slowest(sphere.reduce(dcov), k)
-        self.mean = st.shift + m
-        self.projection = fix_signs(sphere.expand(dvecs))
-        self.delta = dvals[:k].clamp_min(0)
-        self.rank_deficit = torch.tensor(sphere.deficit, device=m.device)
+        self._solve_from(st.shift + m, cov, symmetric_of(st.dscatter.sum(0)) / nd)
 
     # -- forward ------------------------------------------------------------------------
     def forward(self, x: Tensor) -> Tensor:

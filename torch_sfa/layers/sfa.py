@@ -125,10 +125,16 @@ class SFA(ProjectionLayer):
                 "or a sequence boundary"
             )
         mean, cov = st.moments.mean_cov()
+        self._solve_from(mean, cov, symmetric(st.dscatter) / st.nd)
+
+    def _solve_from(self, mean: Tensor, cov: Tensor, dcov: Tensor) -> None:
+        """Set the buffers from the input mean (D,) or (P, D), its covariance (D, D) and the
+        difference covariance (D, D): whiten, then the slowest kept directions."""
+        name = type(self).__name__
         sphere = Sphere.of(cov, self.solve_tol, name)
         deficit = sphere.deficit
         k = output_count(name, self.out_features, sphere.rank, deficit, cov.shape[0], self.clip)
-        dvals, dvecs = slowest(sphere.reduce(symmetric(st.dscatter) / st.nd), k)
+        dvals, dvecs = slowest(sphere.reduce(dcov), k)
         self.mean = mean
         self.projection = fix_signs(sphere.expand(dvecs))
         self.delta = dvals[:k].clamp_min(0)
