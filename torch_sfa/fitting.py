@@ -35,6 +35,7 @@ from torch import Tensor, nn
 
 from .layers.base import fitting_mode, is_fittable
 from .layers.data import Chunk, check_nonempty, check_starts, is_stream_factory, iter_chunks
+from .layers.field_levels import match_levels, run_levels
 from .layers.fields import can_project, rows_before_join
 from .layers.noise import Noise
 
@@ -227,12 +228,17 @@ def _through(prefix: list[nn.Module], chunks: Iterable[Chunk]) -> Iterator[Chunk
 
 def run_layers(layers: Sequence[nn.Module], x: Tensor, starts: Tensor | None = None) -> Chunk:
     """``x`` through ``layers`` in order, episode starts carried along (`_apply`), with the
-    receptive-field shortcuts: a regular Switchboard and the fitted shared SFA after it run
-    as one strided convolution (`Switchboard.project`, `can_project`), and a projection
-    before JoinFields gives rows. The results equal the layer-by-layer ones up to float
+    receptive-field shortcuts: whole fitted levels run in image layout
+    (`torch_sfa.layers.field_levels`); else a regular Switchboard and the fitted shared SFA
+    after it run as one strided convolution (`Switchboard.project`, `can_project`), and a
+    projection before JoinFields gives rows. The results equal the layer-by-layer ones up to float
     rounding; `HierarchicalSFA`'s forward and a stream's fitted prefix use it."""
     i = 0
     while i < len(layers):
+        levels = match_levels(layers, i, x.dtype) if isinstance(x, Tensor) else []
+        if levels:  # whole levels in image layout; a level keeps the episode starts
+            x, i = run_levels(levels, x), levels[-1].end
+            continue
         layer, after = layers[i], layers[i + 1] if i + 1 < len(layers) else None
         if can_project(layer, after, x):
             x = layer.project(layer.check_input(x), after)

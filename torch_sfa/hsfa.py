@@ -108,17 +108,18 @@ _PER_FRAME = (Noise, Switchboard, JoinFields, ProjectionLayer, PolynomialExpansi
 
 
 class HierarchicalSFA(nn.Sequential):
-    """An nn.Sequential whose forward fuses every `Switchboard` followed by a fitted shared
-    projection (SFA) into one strided convolution (`Switchboard.project`): the fields are
-    never materialized, which is most of a level's memory traffic. Same outputs up to float
-    rounding; `torch_sfa.fit` fits the layers one by one as in any nn.Sequential (so the
-    statistics still see every field), and the state_dict is an nn.Sequential's.
+    """An nn.Sequential whose forward runs every fitted level (Switchboard, FieldSFA,
+    expansion, FieldSFA, JoinFields) in image layout, its data an (N, K, rows, cols)
+    batch from the frames to the top (`torch_sfa.layers.field_levels`: convolutions and
+    channel products, the fields never materialized). Same outputs up to float rounding;
+    `torch_sfa.fit` fits the layers one by one as in any nn.Sequential (so the statistics
+    still see every field), and the state_dict is an nn.Sequential's.
 
     In eval mode, when every layer acts on each frame alone, a batch is run in blocks of
-    ``block_frames`` frames, so each level's intermediate results stay in the CPU caches
-    (a block of 100x100 frames widens ~4x inside a level)."""
+    ``block_frames`` frames, so a level's convolution inputs and outputs stay in the CPU
+    caches."""
 
-    block_frames = 512
+    block_frames = 1024
 
     def forward(self, x: Tensor) -> Tensor:
         frames = x.numel() // max(1, x.shape[-1]) if isinstance(x, Tensor) and x.ndim else 0

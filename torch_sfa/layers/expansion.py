@@ -85,30 +85,7 @@ class PolynomialExpansion(nn.Module):
         if x.numel() < self.gather_below * n:
             return self._gathered(x.reshape(-1, n)).reshape(*lead, self.output_size(n))
         xt = x.reshape(-1, n).T.contiguous()  # (n, N): rows are features
-        width = self.output_size(n)
-        grad = torch.is_grad_enabled() and x.requires_grad
-        out = None if grad else torch.empty(width, xt.shape[1], dtype=x.dtype, device=x.device)
-        blocks, prev, off = [xt], xt, n
-        if out is not None:
-            out[:n] = xt
-        for k in range(2, self.degree + 1):
-            m_prev = prev.shape[0]
-            parts = []
-            for i in range(n):
-                # degree-(k-1) monomials whose first index is >= i: the last C(n-i+k-2, k-1)
-                suffix = prev[m_prev - comb(n - i + k - 2, k - 1) :]
-                if out is None:
-                    parts.append(xt[i] * suffix)
-                else:
-                    dst = out[off : off + suffix.shape[0]]
-                    torch.mul(xt[i], suffix, out=dst)
-                    parts.append(dst)
-                    off += suffix.shape[0]
-            m = sum(p.shape[0] for p in parts)
-            prev = torch.cat(parts, 0) if out is None else out[off - m : off]
-            blocks.append(prev)
-        result = torch.cat(blocks, 0) if out is None else out
-        return result.T.reshape(*lead, width)
+        return monomials_along(xt, self.degree, 0).T.reshape(*lead, self.output_size(n))
 
     def extra_repr(self) -> str:
         return f"degree={self.degree}"
@@ -122,3 +99,45 @@ class QuadraticExpansion(PolynomialExpansion):
 
     def extra_repr(self) -> str:
         return ""
+
+
+def monomials_along(x: Tensor, degree: int, dim: int, out: Tensor | None = None) -> Tensor:
+    """All monomials of degree 1..``degree`` of the features that lie along ``dim`` of x,
+    in `PolynomialExpansion`'s order, along the same dim: x (n features at ``dim``) ->
+    C(n+d, d) - 1 there. In that order the degree-k monomials starting with x_i are x_i
+    times a contiguous suffix of the degree-(k-1) ones, so each degree takes n broadcast
+    products of whole slabs (no per-monomial work, no gather). Used feature-major ((n, N),
+    dim 0) by `PolynomialExpansion` and on (N, n, H, W) images (dim 1) by
+    `torch_sfa.layers.field_levels`. Written into one buffer unless autograd needs the
+    parts: ``out`` if given, whose first n entries along ``dim`` must already hold x (x is
+    then usually that view of it: the caller saves the copy)."""
+    n = x.shape[dim]
+    width = comb(n + degree, degree) - 1
+    grad = torch.is_grad_enabled() and x.requires_grad
+    if out is None and not grad:
+        shape = list(x.shape)
+        shape[dim] = width
+        out = x.new_empty(shape)
+        out.narrow(dim, 0, n).copy_(x)
+    elif grad:
+        out = None
+    blocks, prev, off = [x], x, n
+    for k in range(2, degree + 1):
+        m_prev = prev.shape[dim]
+        parts = []
+        for i in range(n):
+            # degree-(k-1) monomials whose first index is >= i: the last C(n-i+k-2, k-1)
+            count = comb(n - i + k - 2, k - 1)
+            suffix = prev.narrow(dim, m_prev - count, count)
+            xi = x.narrow(dim, i, 1)
+            if out is None:
+                parts.append(xi * suffix)
+            else:
+                dst = out.narrow(dim, off, count)
+                torch.mul(xi, suffix, out=dst)
+                parts.append(dst)
+                off += count
+        m = sum(p.shape[dim] for p in parts)
+        prev = torch.cat(parts, dim) if out is None else out.narrow(dim, off - m, m)
+        blocks.append(prev)
+    return torch.cat(blocks, dim) if out is None else out

@@ -159,23 +159,33 @@ class Switchboard(nn.Module):
         with the K projections as filters, bias ``-mean @ projection``. Needs `regular`
         fields; the result equals the two-step one up to float rounding (the fold of the
         mean is exact in real arithmetic; `HierarchicalSFA` checks it is safe in float32)."""
-        h, w, c = self.in_grid
-        (fh, fw), t = self.field, x.shape[-2]
+        t = x.shape[-2]
         proj = layer.projection.to(x.dtype)  # (fh*fw*c, K), features in (fh, fw, c) order
         k = proj.shape[1]
-        weight = proj.T.reshape(k, fh, fw, c).permute(0, 3, 1, 2)
         bias = -(layer.mean.to(proj.dtype) @ proj)  # (K,), or (P, K) for per-field means
-        if self.channels_first:
-            img = x.reshape(-1, c, h, w)
-        else:
-            img = x.reshape(-1, h, w, c).permute(0, 3, 1, 2)
-        steps = (_step(self._offsets[0]), _step(self._offsets[1]))
         shared_bias = bias if bias.ndim == 1 else None
-        y = torch.nn.functional.conv2d(img, weight, shared_bias, stride=steps)  # (L*T, K, r, c)
+        y = self.convolve(self.image(x), proj, shared_bias)  # (L*T, K, r, c)
         y = y.reshape(-1, t, k, self.fields).permute(0, 3, 1, 2)  # (L, P, T, K)
         if shared_bias is None:
             y = y + bias[:, None, :]
         return y.reshape(*x.shape[:-2], self.fields, t, k)
+
+    def image(self, x: Tensor) -> Tensor:
+        """Flat frames (..., H*W*C) as an (N, C, H, W) image batch (a view)."""
+        h, w, c = self.in_grid
+        if self.channels_first:
+            return x.reshape(-1, c, h, w)
+        return x.reshape(-1, h, w, c).permute(0, 3, 1, 2)
+
+    def convolve(self, img: Tensor, projection: Tensor, bias: Tensor | None = None) -> Tensor:
+        """The (N, C, H, W) image's fields times ``projection`` (fh*fw*C, K) (features in
+        the fields' (fh, fw, C) order) as one strided convolution: (N, K, rows, cols).
+        Needs `regular` fields."""
+        (fh, fw), c = self.field, self.in_grid[2]
+        k = projection.shape[1]
+        weight = projection.T.reshape(k, fh, fw, c).permute(0, 3, 1, 2)
+        steps = (_step(self._offsets[0]), _step(self._offsets[1]))
+        return torch.nn.functional.conv2d(img, weight, bias, stride=steps)
 
     def transform_starts(self, starts: Tensor) -> Tensor:
         """Episode starts (..., T) of the input -> (..., P, T) of the fields."""

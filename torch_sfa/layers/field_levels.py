@@ -1,0 +1,162 @@
+"""Whole receptive-field levels run in image layout: the fast forward of a fitted
+hierarchical SFA network (`torch_sfa.hsfa_stack`), used by `torch_sfa.fitting.run_layers`.
+
+A level is Switchboard -> FieldSFA(shared) -> PolynomialExpansion -> FieldSFA(shared) ->
+JoinFields (identity Noise layers may sit between them). Layer by layer, its data changes
+layout four times (fields into the leading dims, feature-major products, rows for the
+GEMM, fields back into the features). Here a level's data stays an (N, K, rows, cols)
+image batch, channels first, from the frames to the top, with one op per layer:
+
+- Switchboard + SFA: one strided convolution, the projections as filters, plus the
+  per-field bias ``-mean_p @ projection`` (K, rows, cols);
+- PolynomialExpansion: products of whole channel slabs (`monomials_along`, dim 1), the
+  monomials as channels in the expansion's order;
+- FieldSFA after it: a 1x1 convolution (one batched GEMM) plus its per-field bias;
+- JoinFields + the next Switchboard: nothing; the image *is* the next level's grid (the
+  grid ``(rows, cols, K)`` channels-last in the features is this image channels-first).
+
+After the last level the image goes back to JoinFields' flat ``(..., T, rows*cols*K)``.
+Same results as the layers one by one up to float rounding (tests/layers/
+test_field_levels.py); about 1.5x the frames/s at 100x100 (docs/results.md). Only
+eval-ready levels qualify: fitted, weight-shared FieldSFAs whose mean folds into a bias
+safely in the input's dtype (`fold_is_safe`), regular fields, and Noise that is the
+identity (eval mode or std 0); anything else runs layer by layer.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor, nn
+
+from .expansion import PolynomialExpansion, monomials_along
+from .field_sfa import FieldSFA
+from .fields import JoinFields, Switchboard
+from .linalg import fold_is_safe
+from .noise import Noise
+
+#: the expansion and the GEMM after it run in blocks of frames with this many bytes of
+#: monomials (see `_level`)
+_BLOCK_BYTES = 1 << 22
+
+
+@dataclass(frozen=True)
+class FieldLevel:
+    """One matched level and ``end``, the index of the layer after its JoinFields."""
+
+    switchboard: Switchboard
+    reduce: FieldSFA
+    expansion: PolynomialExpansion
+    out: FieldSFA
+    end: int
+
+
+def _is_identity(m: nn.Module) -> bool:
+    return isinstance(m, Noise) and (not m.training or m.std == 0)
+
+
+def _skip_identities(layers: Sequence[nn.Module], i: int) -> int:
+    while i < len(layers) and _is_identity(layers[i]):
+        i += 1
+    return i
+
+
+def _shared_fit(m: nn.Module, in_features: int, fields: int, dtype: torch.dtype) -> bool:
+    return (
+        isinstance(m, FieldSFA)
+        and m.shared
+        and m.is_fitted
+        and m.in_features == in_features
+        and m.fields == fields
+        and (dtype == torch.float64 or fold_is_safe(m.mean, m.projection))
+    )
+
+
+def match_level(layers: Sequence[nn.Module], i: int, dtype: torch.dtype) -> FieldLevel | None:
+    """The level that starts with the Switchboard ``layers[i]``, or None if the layers
+    from i are not an eval-ready level (see the module docstring)."""
+    if i >= len(layers):
+        return None
+    sb = layers[i]
+    if not (isinstance(sb, Switchboard) and sb.regular):
+        return None
+    reduce = layers[i + 1] if i + 1 < len(layers) else None
+    if not _shared_fit(reduce, sb.field_features, sb.fields, dtype):
+        return None
+    j = _skip_identities(layers, i + 2)
+    expansion = layers[j] if j < len(layers) else None
+    if not isinstance(expansion, PolynomialExpansion):
+        return None
+    out = layers[j + 1] if j + 1 < len(layers) else None
+    k = reduce.projection.shape[-1]
+    if not _shared_fit(out, expansion.output_size(k), sb.fields, dtype):
+        return None
+    join = layers[j + 2] if j + 2 < len(layers) else None
+    if not isinstance(join, JoinFields):
+        return None
+    return FieldLevel(sb, reduce, expansion, out, j + 3)
+
+
+def match_levels(layers: Sequence[nn.Module], i: int, dtype: torch.dtype) -> list[FieldLevel]:
+    """The chain of eval-ready levels from ``layers[i]``, each reading the grid the one
+    before it gives (identity Noise between them is skipped); empty if none starts at i."""
+    levels: list[FieldLevel] = []
+    level = match_level(layers, i, dtype)
+    while level is not None:
+        levels.append(level)
+        nxt = match_level(layers, _skip_identities(layers, level.end), dtype)
+        if nxt is None or nxt.switchboard.channels_first:
+            break
+        rows, cols = level.switchboard.out_grid
+        if nxt.switchboard.in_grid != (rows, cols, level.out.projection.shape[-1]):
+            break  # inconsistent: the layers one by one raise the error
+        level = nxt
+    return levels
+
+
+def _field_bias(layer: FieldSFA, dtype: torch.dtype) -> Tensor:
+    """The per-field bias -mean_p @ projection, (P, K)."""
+    return -(layer.mean.to(dtype) @ layer.projection.to(dtype))
+
+
+def _level(img: Tensor, level: FieldLevel) -> Tensor:
+    """(N, C, H, W) -> (N, K, rows, cols), channels-last in memory: one level.
+
+    The expansion and the 1x1 GEMM go in blocks of frames whose monomials fit
+    ``_BLOCK_BYTES`` (the level's widest data, kept in the CPU caches: about 15% faster at
+    100x100): per block, the convolution's output plus its bias is written straight into
+    the monomials' buffer (channels first: the expansion multiplies whole channel slabs),
+    and the GEMM writes (N, P, K), which is the channels-last memory the next strided
+    convolution is fastest on (about 2x)."""
+    sb, dtype = level.switchboard, img.dtype
+    y = sb.convolve(img, level.reduce.projection.to(dtype))
+    n, k, rows, cols = y.shape
+    bias = _field_bias(level.reduce, dtype).T.reshape(k, rows, cols)
+    w = level.out.projection.to(dtype)  # (M, K)
+    m, p = w.shape[0], rows * cols
+    degree = level.expansion.degree
+    if y.requires_grad:  # autograd: no buffers written in place
+        e = monomials_along(y + bias, degree, 1)
+        z = torch.matmul(e.view(n, m, p).transpose(1, 2), w) + _field_bias(level.out, dtype)
+        return z.view(n, rows, cols, -1).permute(0, 3, 1, 2)
+    per = max(1, _BLOCK_BYTES // (m * p * y.element_size()))
+    z = y.new_empty(n, p, w.shape[1])
+    for a in range(0, n, per):
+        e = y.new_empty(min(per, n - a), m, rows, cols)
+        head = torch.add(y[a : a + per], bias, out=e[:, :k])
+        monomials_along(head, degree, 1, out=e)
+        torch.matmul(e.view(-1, m, p).transpose(1, 2), w, out=z[a : a + per])
+    z.add_(_field_bias(level.out, dtype))
+    return z.view(n, rows, cols, -1).permute(0, 3, 1, 2)
+
+
+def run_levels(levels: Sequence[FieldLevel], x: Tensor) -> Tensor:
+    """Flat frames ``(..., T, D)`` through the chained ``levels``: ``(..., T, P*K)`` in
+    JoinFields' layout, as the layers one by one give it up to float rounding."""
+    first = levels[0].switchboard
+    img = first.image(first.check_input(x))
+    for level in levels:
+        img = _level(img, level)
+    return img.permute(0, 2, 3, 1).reshape(*x.shape[:-1], -1)  # fields-major, K last
