@@ -5,11 +5,19 @@ The decorator composes the config from conf/ (typed by the schemas that importin
 ``torch_sfa.experiment.run``, a plain function of that config.
 """
 
-import hydra
-from omegaconf import DictConfig
+import os
 
-from torch_sfa.experiment import run
-from torch_sfa.experiment.run_dir import Preempted
+# PyTorch's CPU allocator puts tensors of 2 MB and more on transparent huge pages when
+# this is set (it reads it once, at its first large allocation, hence before any import):
+# a streamed fit allocates many large chunk-sized tensors per pass, and their 4 KB page
+# faults were half the CPU time of a 200x200 SFA phase (docs/results.md).
+os.environ.setdefault("THP_MEM_ALLOC_ENABLE", "1")
+
+import hydra  # noqa: E402
+from omegaconf import DictConfig  # noqa: E402
+
+from torch_sfa.experiment import run  # noqa: E402
+from torch_sfa.experiment.run_dir import Preempted  # noqa: E402
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="config")

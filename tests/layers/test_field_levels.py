@@ -21,7 +21,16 @@ def frames() -> torch.Tensor:
 
 
 def fitted(frames: torch.Tensor, **kwargs) -> ts.HierarchicalSFA:
-    settings = {"seed": 1, "field": 4, "stride": 2, "top_layers": 2, "noise_std": 0.01}
+    """A small stack fitted with float64 products: its per-field means are one image's to
+    float64 rounding, so the level path equals the layers to ~1e-10 in float64."""
+    settings = {
+        "seed": 1,
+        "field": 4,
+        "stride": 2,
+        "top_layers": 2,
+        "noise_std": 0.01,
+        "matmul_dtype": "float64",
+    }
     stack = ts.hsfa_stack((20, 20), **(settings | kwargs))
     return ts.fit(stack, frames)
 
@@ -73,7 +82,12 @@ def test_levels_backpropagate_like_the_layers(frames):
 
 def test_time_frames_enter_channels_first(frames):
     pair = torch.cat([frames[:, :-1], frames[:, 1:]], -1)  # (2, H, W) time frames
-    stack = ts.fit(ts.hsfa_stack((2, 20, 20), seed=0, field=4, stride=2, channels_first=True), pair)
+    stack = ts.fit(
+        ts.hsfa_stack(
+            (2, 20, 20), seed=0, field=4, stride=2, channels_first=True, matmul_dtype="float64"
+        ),
+        pair,
+    )
     levels = levels_of(stack, torch.float64)
     assert levels and levels[0].switchboard.channels_first
     with torch.no_grad():
@@ -95,10 +109,24 @@ def test_which_stacks_qualify(frames):
     stack.train()
     assert levels_of(stack) == []  # ... but not while it draws noise
     stack.eval()
-    sfa = stack[2]
-    sfa.mean.add_(1e4)  # a mean whose fold into a bias loses float32 precision
-    assert levels_of(stack, torch.float32) == []
-    assert levels_of(stack, torch.float64)
+    moved = fitted(frames)
+    moved[2].mean[0, 10] += 1.0  # cell (2, 2) of field 0, also in fields 1, 9 and 10
+    assert levels_of(moved, torch.float64) == []
+
+
+def test_large_means_stay_precise_in_float32(frames):
+    """Frames in 0..255 (a camera's scale): the level centres its input by the mean image
+    instead of folding the means into a bias, so float32 keeps its precision."""
+    big = frames * 255.0 + 1000.0
+    stack = fitted(big)
+    assert not ts.layers.linalg.fold_is_safe(stack[2].mean, stack[2].projection)
+    levels = levels_of(stack)
+    assert levels
+    end = levels[-1].end
+    with torch.no_grad():
+        exact = by_layer(stack, end, big.double())
+        ours = run_levels(levels, big)
+        assert float((ours.double() - exact).abs().max()) < 1e-3 * float(exact.abs().max())
 
 
 def test_monomials_along_any_dim_match_the_expansion():

@@ -7,20 +7,22 @@ layout four times (fields into the leading dims, feature-major products, rows fo
 GEMM, fields back into the features). Here a level's data stays an (N, K, rows, cols)
 image batch, channels first, from the frames to the top, with one op per layer:
 
-- Switchboard + SFA: one strided convolution, the projections as filters, plus the
-  per-field bias ``-mean_p @ projection`` (K, rows, cols);
+- Switchboard + SFA: the input minus the mean image (the per-field means are the
+  fields of one image, `mean_image`), then one strided convolution, the projections as
+  filters;
 - PolynomialExpansion: products of whole channel slabs (`monomials_along`, dim 1), the
   monomials as channels in the expansion's order;
-- FieldSFA after it: a 1x1 convolution (one batched GEMM) plus its per-field bias;
+- FieldSFA after it: a 1x1 convolution (one batched GEMM) and its per-field means (a
+  bias, or subtracted first where the bias would lose precision);
 - JoinFields + the next Switchboard: nothing; the image *is* the next level's grid (the
   grid ``(rows, cols, K)`` channels-last in the features is this image channels-first).
 
 After the last level the image goes back to JoinFields' flat ``(..., T, rows*cols*K)``.
 Same results as the layers one by one up to float rounding (tests/layers/
 test_field_levels.py); about 1.5x the frames/s at 100x100 (docs/results.md). Only
-eval-ready levels qualify: fitted, weight-shared FieldSFAs whose mean folds into a bias
-safely in the input's dtype (`fold_is_safe`), regular fields, and Noise that is the
-identity (eval mode or std 0); anything else runs layer by layer.
+eval-ready levels qualify: fitted, weight-shared FieldSFAs (the first with the means of
+one image), regular fields, and Noise that is the identity (eval mode or std 0);
+anything else runs layer by layer.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 from .expansion import PolynomialExpansion, monomials_along
@@ -51,6 +54,7 @@ class FieldLevel:
     expansion: PolynomialExpansion
     out: FieldSFA
     end: int
+    mean_image: Tensor  # (C, H, W) float64: the pixel means whose fields are reduce's means
 
 
 def _is_identity(m: nn.Module) -> bool:
@@ -63,15 +67,56 @@ def _skip_identities(layers: Sequence[nn.Module], i: int) -> int:
     return i
 
 
-def _shared_fit(m: nn.Module, in_features: int, fields: int, dtype: torch.dtype) -> bool:
+def _shared_fit(m: nn.Module, in_features: int, fields: int) -> bool:
     return (
         isinstance(m, FieldSFA)
         and m.shared
         and m.is_fitted
         and m.in_features == in_features
         and m.fields == fields
-        and (dtype == torch.float64 or fold_is_safe(m.mean, m.projection))
     )
+
+
+#: `mean_image` accepts per-field means whose largest deviation from one image's moves an
+#: output by at most this (the outputs of an SFA have unit variance): float32 rounding
+MEAN_IMAGE_TOL = 1e-5
+
+
+def mean_image(sb: Switchboard, layer: FieldSFA) -> Tensor | None:
+    """The (C, H, W) image whose fields (cut by ``sb``) are ``layer``'s per-field means
+    (P, fh*fw*C), or None if they are not one image's. A FieldSFA fitted on a
+    Switchboard's fields has such means (each field's mean is the mean of its cells, up to
+    the rounding of its sums: `MEAN_IMAGE_TOL`), so subtracting this image from the input
+    centres every field before the convolution (precise whatever the means' size, unlike
+    folding them into a bias)."""
+    h, w, c = sb.in_grid
+    (fh, fw), steps = sb.field, sb.steps
+    p = layer.mean.shape[0]
+    cols = layer.mean.to(torch.float64).reshape(p, fh, fw, c).permute(0, 3, 1, 2)
+    cols = cols.reshape(p, -1).T[None]  # (1, C*fh*fw, P), unfold's layout
+    total = F.fold(cols, (h, w), sb.field, stride=steps)
+    count = F.fold(torch.ones_like(cols), (h, w), sb.field, stride=steps)
+    image = total / count.clamp_min(1.0)
+    gap = (F.unfold(image, sb.field, stride=steps) - cols).abs()[0].T  # (P, C*fh*fw)
+    gap = gap.reshape(p, c, fh, fw).permute(0, 2, 3, 1).reshape(p, -1)  # the fields' order
+    if float((gap @ layer.projection.to(torch.float64).abs()).max()) > MEAN_IMAGE_TOL:
+        return None
+    return image[0]
+
+
+def _cached_mean_image(sb: Switchboard, layer: FieldSFA) -> Tensor | None:
+    """`mean_image`, kept on the layer until its buffers change (a rollout runs the network
+    thousands of times; the fold and its check cost about 1 ms)."""
+    mean, proj = layer.mean, layer.projection
+    try:
+        key = (id(sb), sb.in_grid, sb.field, mean._version, proj._version)
+    except RuntimeError:  # inference tensors (assigned by hand) have no version counter
+        return mean_image(sb, layer)
+    cached = layer.__dict__.get("_mean_image_cache")
+    if cached is None or cached[0] != key or cached[1] is not mean or cached[2] is not proj:
+        cached = (key, mean, proj, mean_image(sb, layer))
+        layer.__dict__["_mean_image_cache"] = cached
+    return cached[3]
 
 
 def match_level(layers: Sequence[nn.Module], i: int, dtype: torch.dtype) -> FieldLevel | None:
@@ -83,7 +128,7 @@ def match_level(layers: Sequence[nn.Module], i: int, dtype: torch.dtype) -> Fiel
     if not (isinstance(sb, Switchboard) and sb.regular):
         return None
     reduce = layers[i + 1] if i + 1 < len(layers) else None
-    if not _shared_fit(reduce, sb.field_features, sb.fields, dtype):
+    if not _shared_fit(reduce, sb.field_features, sb.fields):
         return None
     j = _skip_identities(layers, i + 2)
     expansion = layers[j] if j < len(layers) else None
@@ -91,12 +136,15 @@ def match_level(layers: Sequence[nn.Module], i: int, dtype: torch.dtype) -> Fiel
         return None
     out = layers[j + 1] if j + 1 < len(layers) else None
     k = reduce.projection.shape[-1]
-    if not _shared_fit(out, expansion.output_size(k), sb.fields, dtype):
+    if not _shared_fit(out, expansion.output_size(k), sb.fields):
         return None
     join = layers[j + 2] if j + 2 < len(layers) else None
     if not isinstance(join, JoinFields):
         return None
-    return FieldLevel(sb, reduce, expansion, out, j + 3)
+    image = _cached_mean_image(sb, reduce)
+    if image is None:
+        return None
+    return FieldLevel(sb, reduce, expansion, out, j + 3, image)
 
 
 def match_levels(layers: Sequence[nn.Module], i: int, dtype: torch.dtype) -> list[FieldLevel]:
@@ -124,31 +172,44 @@ def _field_bias(layer: FieldSFA, dtype: torch.dtype) -> Tensor:
 def _level(img: Tensor, level: FieldLevel) -> Tensor:
     """(N, C, H, W) -> (N, K, rows, cols), channels-last in memory: one level.
 
-    The expansion and the 1x1 GEMM go in blocks of frames whose monomials fit
-    ``_BLOCK_BYTES`` (the level's widest data, kept in the CPU caches: about 15% faster at
-    100x100): per block, the convolution's output plus its bias is written straight into
-    the monomials' buffer (channels first: the expansion multiplies whole channel slabs),
-    and the GEMM writes (N, P, K), which is the channels-last memory the next strided
-    convolution is fastest on (about 2x)."""
+    The input is centred by the mean image (`mean_image`), then convolved. The
+    expansion and the 1x1 GEMM go in blocks of frames whose monomials fit ``_BLOCK_BYTES``
+    (the level's widest data, kept in the CPU caches: about 15% faster at 100x100): per
+    block, the convolution's output is copied straight into the monomials' buffer
+    (channels first: the expansion multiplies whole channel slabs), and the GEMM writes
+    (N, P, K), which is the channels-last memory the next strided convolution is fastest
+    on (about 2x). The second SFA's per-field means are folded into a bias where that is
+    safe in the input's dtype (`fold_is_safe`), else subtracted from the monomials."""
     sb, dtype = level.switchboard, img.dtype
-    y = sb.convolve(img, level.reduce.projection.to(dtype))
+    y = sb.convolve(img - level.mean_image.to(dtype), level.reduce.projection.to(dtype))
     n, k, rows, cols = y.shape
-    bias = _field_bias(level.reduce, dtype).T.reshape(k, rows, cols)
-    w = level.out.projection.to(dtype)  # (M, K)
+    out = level.out
+    w = out.projection.to(dtype)  # (M, K)
     m, p = w.shape[0], rows * cols
     degree = level.expansion.degree
+    fold = dtype == torch.float64 or fold_is_safe(out.mean, out.projection)
+    bias = _field_bias(out, dtype) if fold else None  # (P, K)
+    means = out.mean.to(dtype).T.reshape(m, rows, cols)  # per-field means as an image
     if y.requires_grad:  # autograd: no buffers written in place
-        e = monomials_along(y + bias, degree, 1)
-        z = torch.matmul(e.view(n, m, p).transpose(1, 2), w) + _field_bias(level.out, dtype)
+        e = monomials_along(y, degree, 1)
+        e = e if fold else e - means
+        z = torch.matmul(e.view(n, m, p).transpose(1, 2), w)
+        z = z + bias if fold else z
         return z.view(n, rows, cols, -1).permute(0, 3, 1, 2)
     per = max(1, _BLOCK_BYTES // (m * p * y.element_size()))
     z = y.new_empty(n, p, w.shape[1])
     for a in range(0, n, per):
-        e = y.new_empty(min(per, n - a), m, rows, cols)
-        head = torch.add(y[a : a + per], bias, out=e[:, :k])
+        b = min(per, n - a)
+        e = y.new_empty(b, m, rows, cols)
+        head = e[:, :k]
+        head.copy_(y[a : a + b])
         monomials_along(head, degree, 1, out=e)
-        torch.matmul(e.view(-1, m, p).transpose(1, 2), w, out=z[a : a + per])
-    z.add_(_field_bias(level.out, dtype))
+        if not fold:
+            e.sub_(means)
+        # bmm reads the transposed monomials in place
+        torch.bmm(e.view(b, m, p).transpose(1, 2), w.expand(b, *w.shape), out=z[a : a + b])
+    if fold:
+        z.add_(bias)
     return z.view(n, rows, cols, -1).permute(0, 3, 1, 2)
 
 

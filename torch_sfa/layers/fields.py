@@ -149,6 +149,11 @@ class Switchboard(nn.Module):
         return v.reshape(*x.shape[:-2], self.fields, t, self.field_features)
 
     @property
+    def steps(self) -> tuple[int, int]:
+        """The spacing of the fields along rows and columns (0 where it is uneven)."""
+        return (_step(self._offsets[0]), _step(self._offsets[1]))
+
+    @property
     def regular(self) -> bool:
         """Whether the fields are evenly spaced on both axes (a strided convolution)."""
         return bool(_step(self._offsets[0]) and _step(self._offsets[1]))
@@ -184,8 +189,7 @@ class Switchboard(nn.Module):
         (fh, fw), c = self.field, self.in_grid[2]
         k = projection.shape[1]
         weight = projection.T.reshape(k, fh, fw, c).permute(0, 3, 1, 2)
-        steps = (_step(self._offsets[0]), _step(self._offsets[1]))
-        return torch.nn.functional.conv2d(img, weight, bias, stride=steps)
+        return torch.nn.functional.conv2d(img, weight, bias, stride=self.steps)
 
     def transform_starts(self, starts: Tensor) -> Tensor:
         """Episode starts (..., T) of the input -> (..., P, T) of the fields."""
