@@ -150,9 +150,10 @@ class FieldSFA(SFA):
         """Add x (M, P', T, D), the fields ``fields``, to their statistics."""
         st = self._stats
         m, p, t, d = x.shape
-        shift = st.shift[fields].to(self.matmul_dtype)[:, None, :]
-        xs = x.to(self.matmul_dtype).transpose(0, 1).reshape(p, m * t, d) - shift
-        xs = xs.view(p, m, t, d)
+        shift = st.shift[fields].to(self.matmul_dtype)[:, None, None, :]
+        # one pass: fields first, shifted, in the product dtype
+        xs = torch.empty((p, m, t, d), dtype=self.matmul_dtype, device=x.device)
+        torch.sub(x.transpose(0, 1), shift, out=xs)
         own = xs[:, :, 1:] if skip_first else xs
         own2 = own.reshape(p, -1, d)
         st.sum[fields] += own2.sum(1).to(torch.float64)
@@ -164,7 +165,7 @@ class FieldSFA(SFA):
             st.nd[fields] += m * (t - 1)
         else:
             keep = ~starts[:, :, 1:].transpose(0, 1)  # (P', M, T-1)
-            dx = dx * keep[..., None].to(dx.dtype)
+            dx.mul_(keep[..., None].to(dx.dtype))
             st.nd[fields] += keep.sum((1, 2)).to(torch.float64)
         _bgram(st.dscatter[fields], dx.reshape(p, -1, d))
 
