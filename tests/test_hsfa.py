@@ -11,7 +11,7 @@ from torch_sfa.errors import ArgumentError
 from torch_sfa.hsfa import hsfa_plan
 
 
-@pytest.mark.parametrize(("size", "levels"), [(10, 1), (20, 1), (50, 2), (100, 3), (200, 4)])
+@pytest.mark.parametrize(("size", "levels"), [(10, 1), (20, 1), (50, 2), (100, 3), (200, 3)])
 def test_plan_levels_grow_with_log_size(size, levels):
     plan = hsfa_plan((size, size))
     assert len(plan) == levels
@@ -19,6 +19,29 @@ def test_plan_levels_grow_with_log_size(size, levels):
     for below, above in zip(plan, plan[1:], strict=False):
         assert above.in_grid == below.out_grid  # each level reads the grid below
     assert plan[0].in_grid == (size, size, 1)
+
+
+def test_level_one_fields_scale_with_the_image():
+    from torch_sfa.hsfa import default_field
+
+    assert default_field((50, 50)) == (10, 5)  # at least 10 pixels
+    assert default_field((200, 200)) == (20, 10)  # a tenth of the side
+    assert default_field((160, 210, 3)) == (16, 8)  # the shorter side
+    plan = hsfa_plan((200, 200))
+    assert (plan[0].field, plan[0].stride) == ((20, 20), 10)
+    assert plan[0].out_grid[:2] == (19, 19)  # from there on the 100x100 plan
+    assert hsfa_plan((200, 200), field=10)[0].stride == 5  # a given field: half of it
+
+
+def test_cuts_clip_every_sfa_output_but_the_last():
+    stack = ts.hsfa_stack((50, 50), seed=0)
+    kinds = [type(m) for m in stack]
+    cuts = [i for i, k in enumerate(kinds) if k is torch.nn.Hardtanh]
+    sfas = [i for i, k in enumerate(kinds) if k in (ts.SFA, ts.FieldSFA)]
+    assert [i + 1 for i in sfas[:-1]] == cuts  # right after each SFA but the last
+    assert all(stack[i].max_val == 4.0 and stack[i].min_val == -4.0 for i in cuts)
+    for off in (None, float("inf")):
+        assert torch.nn.Hardtanh not in map(type, ts.hsfa_stack((50, 50), cutoff=off))
 
 
 def test_plan_features_per_level_and_rectangles():
@@ -69,6 +92,9 @@ def test_separate_weights_and_time_frames():
         ({"matmul_dtype": "float16"}, "matmul_dtype"),
         ({"input_noise_std": -1.0}, "input_noise_std"),
         ({"channels_first": True}, "image_shape"),
+        ({"cutoff": 0.0}, "cutoff"),
+        ({"cutoff": -1.0}, "cutoff"),
+        ({"top_noise_std": -0.1}, "top_noise_std"),
     ],
 )
 def test_argument_errors_name_the_argument(kwargs, name):
@@ -102,9 +128,8 @@ def test_fused_forward_equals_layer_by_layer():
     """HierarchicalSFA's forward (switchboard + SFA as one strided convolution) gives what
     the layers give one by one, with autograd, and falls back where it cannot fuse."""
     data = small_pong(20, frames=1600)
-    stack = ts.fit(
-        ts.hsfa_stack((20, 20), seed=1, field=4, stride=2, top_layers=2, **NOISY), data.frames
-    )
+    settings = {"seed": 1, "field": 4, "stride": 2, "top_layers": 2, "matmul_dtype": "float64"}
+    stack = ts.fit(ts.hsfa_stack((20, 20), **settings, **NOISY), data.frames)
     assert all(m.regular for m in stack if isinstance(m, ts.Switchboard))
     plain = torch.nn.Sequential(*stack)  # the same layers, no fusion
     with torch.no_grad():

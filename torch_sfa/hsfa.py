@@ -15,6 +15,7 @@ elsewhere (MDP's hinet).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -24,7 +25,7 @@ from torch import Tensor, nn
 from .errors import ArgumentError
 from .fitting import run_layers
 from .layers import SFA, FieldSFA, JoinFields, Noise, PolynomialExpansion, Switchboard
-from .layers.arguments import check_int, check_nonnegative, check_seed
+from .layers.arguments import check_int, check_nonnegative, check_positive, check_seed
 from .layers.base import ProjectionLayer
 from .layers.fields import field_offsets
 
@@ -62,11 +63,27 @@ def _features_of(owner: str, features: Sequence[Sequence[int]]) -> list[tuple[in
     return out
 
 
+#: level-1 fields span about this fraction of the image's shorter side (at least MIN_FIELD)
+FIELD_FRACTION = 0.1
+MIN_FIELD = 10
+
+
+def default_field(image_shape: Sequence[int]) -> tuple[int, int]:
+    """Level-1 (field, stride) for ``(H, W[, C])`` frames: about a tenth of the shorter
+    side, at least 10 pixels, at half the field. An object then crosses a field in about
+    the same number of frames at any resolution: with 10-pixel fields at 200x200 the
+    moving ball passes a field in a few frames, is a fast signal there, and the
+    hierarchy loses it (docs/results.md)."""
+    side = min(image_shape[0], image_shape[1])
+    field = max(MIN_FIELD, round(side * FIELD_FRACTION))
+    return field, max(1, field // 2)
+
+
 def hsfa_plan(
     image_shape: Sequence[int],
     *,
-    field: int = 10,
-    stride: int = 5,
+    field: int | None = None,
+    stride: int | None = None,
     level_field: int = 3,
     level_stride: int = 2,
     features: Sequence[Sequence[int]] = LEVEL_FEATURES,
@@ -74,8 +91,9 @@ def hsfa_plan(
 ) -> list[HsfaLevel]:
     """The levels of `hsfa_stack` for frames of ``image_shape`` ((H, W) or (H, W, C)).
 
-    Level 1: ``field``-pixel fields at ``stride``; higher levels: ``level_field`` cells at
-    ``level_stride``, until both sides of the grid are <= ``top_grid``. Level i gets the
+    Level 1: ``field``-pixel fields at ``stride`` (None: `default_field`; a given field
+    alone: stride field // 2); higher levels: ``level_field`` cells at ``level_stride``,
+    until both sides of the grid are <= ``top_grid``. Level i gets the
     (reduce, out) pair ``features[i]`` (the last pair repeats). Each level shrinks the grid
     by about the stride, so the number of levels grows with log(image side) and the fit
     cost about with the pixel count (docs/results.md). A side no larger than the field
@@ -88,7 +106,10 @@ def hsfa_plan(
         raise ArgumentError(owner, "image_shape", image_shape, "must be (H, W) or (H, W, C)")
     dims = _features_of(owner, features)
     top_grid = check_int(owner, "top_grid", top_grid)
-    f, s = check_int(owner, "field", field), check_int(owner, "stride", stride)
+    auto_field, auto_stride = default_field(grid)
+    f = auto_field if field is None else check_int(owner, "field", field)
+    s = (max(1, f // 2) if field is not None else auto_stride) if stride is None else stride
+    s = check_int(owner, "stride", s)
     level_field = check_int(owner, "level_field", level_field)
     level_stride = check_int(owner, "level_stride", level_stride)
     levels: list[HsfaLevel] = []
@@ -104,7 +125,7 @@ def hsfa_plan(
 
 
 #: layers that act on each frame alone (so frames can be processed in blocks)
-_PER_FRAME = (Noise, Switchboard, JoinFields, ProjectionLayer, PolynomialExpansion)
+_PER_FRAME = (Noise, Switchboard, JoinFields, ProjectionLayer, PolynomialExpansion, nn.Hardtanh)
 
 
 class HierarchicalSFA(nn.Sequential):
@@ -142,8 +163,8 @@ def hsfa_stack(
     *,
     seed: int | None = None,
     out_features: int = 32,
-    field: int = 10,
-    stride: int = 5,
+    field: int | None = None,
+    stride: int | None = None,
     level_field: int = 3,
     level_stride: int = 2,
     features: Sequence[Sequence[int]] = LEVEL_FEATURES,
@@ -152,26 +173,39 @@ def hsfa_stack(
     degree: int = 2,
     input_noise_std: float = 0.0,
     noise_std: float = 0.0,
+    top_noise_std: float | None = None,
+    cutoff: float | None = 4.0,
     shared: bool = True,
     channels_first: bool = False,
     matmul_dtype: str = "float32",
 ) -> HierarchicalSFA:
     """The hierarchical SFA network for flat ``(..., T, H*W*C)`` frames of ``image_shape``
     ((H, W), or (H, W, C); ``channels_first=True``: (C, H, W), as a time frame gives):
-    the levels of `hsfa_plan`, each Noise -> Switchboard -> SFA(reduce) -> Noise ->
-    PolynomialExpansion(degree) -> SFA(out) -> JoinFields, then a flat top Noise ->
-    SFA(out_features) -> [Noise -> PolynomialExpansion -> SFA(out_features)] x
-    (top_layers - 1), giving ``(..., T, out_features)``.
+    the levels of `hsfa_plan`, each Noise -> Switchboard -> SFA(reduce) -> Cut -> Noise
+    -> PolynomialExpansion(degree) -> SFA(out) -> Cut -> JoinFields, then a flat top
+    Noise -> SFA(out_features) -> [Cut -> Noise -> PolynomialExpansion -> SFA(out_features)]
+    x (top_layers - 1), giving ``(..., T, out_features)``. Level-1 fields default to about
+    a tenth of the image side (`default_field`).
+
+    Cut is ``nn.Hardtanh(-cutoff, cutoff)`` (MDP's ``CutoffNode``): every SFA output but
+    the last is clipped to ``cutoff`` standard deviations (SFA outputs have unit
+    variance). Without it the quadratic layers extrapolate: a rare event (the ball in a
+    field it seldom visits) gives inputs of 100+ std on new frames, the squares of which
+    the training frames never bounded, and the top's outputs explode there (at 200x200
+    every correlation fell below 0.1; docs/results.md). None or inf: no Cut layers.
 
     Noise (``relative="feature"``): ``input_noise_std`` x the RMS pixel std on the frames,
     ``noise_std`` x the RMS std before every later switchboard and expansion; with a seed,
-    the i-th Noise uses seed + i. Both default to 0 (the layers stay, as identities): the
+    the i-th Noise uses seed + i; ``top_noise_std`` (None: ``noise_std``) in the flat top.
+    All default to 0 (the layers stay, as identities): the
     SFAs' rank rule already keeps the solves well posed, noise-free fields gave the best
     ball x at 50x50 of the settings tried (docs/results.md), and a streamed fit would draw
     the noise again on every pass. Every SFA keeps at most its count (``clip=True``).
     The field SFAs are `FieldSFA` with per-field means and one projection
     (``shared=True``) or separate weights per field (``shared=False``). ``matmul_dtype``
-    is the dtype of the SFAs' chunk products ("float32": about half the fit time).
+    is the dtype of the field SFAs' chunk products ("float32": about half the fit time);
+    the top's SFAs use float64 (their inputs are small, and their rank decisions on
+    560 quadratic terms need it).
     """
     owner = "hsfa_stack"
     seed = check_seed(owner, "seed", seed)
@@ -180,6 +214,15 @@ def hsfa_stack(
     degree = check_int(owner, "degree", degree)
     input_noise_std = check_nonnegative(owner, "input_noise_std", input_noise_std)
     noise_std = check_nonnegative(owner, "noise_std", noise_std)
+    if cutoff is not None and not (isinstance(cutoff, float) and cutoff == math.inf):
+        cutoff = check_positive(owner, "cutoff", cutoff)
+    else:
+        cutoff = None  # inf (a config's .inf) or None: no clipping
+    top_noise_std = (
+        noise_std
+        if top_noise_std is None
+        else check_nonnegative(owner, "top_noise_std", top_noise_std)
+    )
     dtype = {"float32": torch.float32, "float64": torch.float64}.get(str(matmul_dtype))
     if dtype is None:
         raise ArgumentError(owner, "matmul_dtype", matmul_dtype, "must be float32 or float64")
@@ -206,7 +249,10 @@ def hsfa_stack(
     def sfa(k: int, fields: bool = True) -> nn.Module:
         if fields:  # per-field means; one projection (shared) or one per field
             return FieldSFA(k, clip=True, matmul_dtype=dtype, shared=shared)
-        return SFA(k, clip=True, matmul_dtype=dtype)
+        return SFA(k, clip=True, matmul_dtype=torch.float64)  # the top: small, exact
+
+    def cut() -> list[nn.Module]:
+        return [] if cutoff is None else [nn.Hardtanh(-cutoff, cutoff)]
 
     mods: list[nn.Module] = []
     for i, level in enumerate(plan):
@@ -216,12 +262,15 @@ def hsfa_stack(
                 level.in_grid, level.field, level.stride, channels_first=channels_first and i == 0
             ),
             sfa(level.reduce),
+            *cut(),
             noise(noise_std),
             PolynomialExpansion(degree),
             sfa(level.out),
+            *cut(),
             JoinFields(),
         ]
-    mods += [noise(noise_std), sfa(out_features, fields=False)]
+    mods += [noise(top_noise_std), sfa(out_features, fields=False)]
     for _ in range(top_layers - 1):
-        mods += [noise(noise_std), PolynomialExpansion(degree), sfa(out_features, fields=False)]
+        mods += [*cut(), noise(top_noise_std), PolynomialExpansion(degree)]
+        mods += [sfa(out_features, fields=False)]
     return HierarchicalSFA(*mods)

@@ -43,8 +43,9 @@ def by_layer(stack: nn.Module, end: int, x: torch.Tensor) -> torch.Tensor:
     return nn.Sequential(*list(stack)[1:end])(x)  # no shortcuts at all
 
 
-def test_levels_equal_the_layers_one_by_one(frames):
-    stack = fitted(frames)
+@pytest.mark.parametrize("cutoff", [4.0, 0.5, None])
+def test_levels_equal_the_layers_one_by_one(frames, cutoff):
+    stack = fitted(frames, cutoff=cutoff)
     levels = levels_of(stack)
     assert len(levels) == 2  # 20 -> 9 -> 4: both levels chain
     end = levels[-1].end
@@ -55,9 +56,10 @@ def test_levels_equal_the_layers_one_by_one(frames):
         )
         y = run_levels(levels, frames)
         assert y.shape == (6, 250, 4 * 4 * 32)  # leading dims kept, JoinFields' layout
-        torch.testing.assert_close(y, by_layer(stack, end, frames), rtol=1e-4, atol=1e-4)
+        # float32: rounding before a cut can move a value across it, so 1e-3
+        torch.testing.assert_close(y, by_layer(stack, end, frames), rtol=1e-3, atol=1e-3)
         whole = nn.Sequential(*stack)(frames)
-        torch.testing.assert_close(stack(frames), whole, rtol=1e-4, atol=1e-4)
+        torch.testing.assert_close(stack(frames), whole, rtol=1e-3, atol=1e-3)
 
 
 def test_blocks_of_frames_give_the_same_result(frames, monkeypatch):

@@ -1,8 +1,9 @@
 """Whole receptive-field levels run in image layout: the fast forward of a fitted
 hierarchical SFA network (`torch_sfa.hsfa_stack`), used by `torch_sfa.fitting.run_layers`.
 
-A level is Switchboard -> FieldSFA(shared) -> PolynomialExpansion -> FieldSFA(shared) ->
-JoinFields (identity Noise layers may sit between them). Layer by layer, its data changes
+A level is Switchboard -> FieldSFA(shared) -> [Hardtanh] -> PolynomialExpansion ->
+FieldSFA(shared) -> [Hardtanh] -> JoinFields (identity Noise layers may sit before the
+expansion; Hardtanh is a clip, MDP's CutoffNode). Layer by layer, its data changes
 layout four times (fields into the leading dims, feature-major products, rows for the
 GEMM, fields back into the features). Here a level's data stays an (N, K, rows, cols)
 image batch, channels first, from the frames to the top, with one op per layer:
@@ -55,10 +56,21 @@ class FieldLevel:
     out: FieldSFA
     end: int
     mean_image: Tensor  # (C, H, W) float64: the pixel means whose fields are reduce's means
+    cut_reduce: tuple[float, float] | None = None  # nn.Hardtanh bounds after reduce
+    cut_out: tuple[float, float] | None = None  # ... after out
 
 
 def _is_identity(m: nn.Module) -> bool:
     return isinstance(m, Noise) and (not m.training or m.std == 0)
+
+
+def _cut_at(layers: Sequence[nn.Module], i: int) -> tuple[tuple[float, float] | None, int]:
+    """The bounds of an ``nn.Hardtanh`` at ``layers[i]`` (a clip, MDP's CutoffNode) and
+    the index after it; (None, i) if there is none."""
+    m = layers[i] if i < len(layers) else None
+    if isinstance(m, nn.Hardtanh):
+        return (float(m.min_val), float(m.max_val)), i + 1
+    return None, i
 
 
 def _skip_identities(layers: Sequence[nn.Module], i: int) -> int:
@@ -130,7 +142,8 @@ def match_level(layers: Sequence[nn.Module], i: int, dtype: torch.dtype) -> Fiel
     reduce = layers[i + 1] if i + 1 < len(layers) else None
     if not _shared_fit(reduce, sb.field_features, sb.fields):
         return None
-    j = _skip_identities(layers, i + 2)
+    cut_reduce, j = _cut_at(layers, i + 2)
+    j = _skip_identities(layers, j)
     expansion = layers[j] if j < len(layers) else None
     if not isinstance(expansion, PolynomialExpansion):
         return None
@@ -138,13 +151,14 @@ def match_level(layers: Sequence[nn.Module], i: int, dtype: torch.dtype) -> Fiel
     k = reduce.projection.shape[-1]
     if not _shared_fit(out, expansion.output_size(k), sb.fields):
         return None
-    join = layers[j + 2] if j + 2 < len(layers) else None
+    cut_out, j = _cut_at(layers, j + 2)
+    join = layers[j] if j < len(layers) else None
     if not isinstance(join, JoinFields):
         return None
     image = _cached_mean_image(sb, reduce)
     if image is None:
         return None
-    return FieldLevel(sb, reduce, expansion, out, j + 3, image)
+    return FieldLevel(sb, reduce, expansion, out, j + 1, image, cut_reduce, cut_out)
 
 
 def match_levels(layers: Sequence[nn.Module], i: int, dtype: torch.dtype) -> list[FieldLevel]:
@@ -169,32 +183,42 @@ def _field_bias(layer: FieldSFA, dtype: torch.dtype) -> Tensor:
     return -(layer.mean.to(dtype) @ layer.projection.to(dtype))
 
 
-def _level(img: Tensor, level: FieldLevel) -> Tensor:
-    """(N, C, H, W) -> (N, K, rows, cols), channels-last in memory: one level.
+def _level(img: Tensor, level: FieldLevel, next_mean: Tensor | None) -> Tensor:
+    """Centred (N, C, H, W) -> (N, K, rows, cols), channels-last in memory: one level,
+    its output centred by ``next_mean`` (the next level's mean image) if given.
 
-    The input is centred by the mean image (`mean_image`), then convolved. The
-    expansion and the 1x1 GEMM go in blocks of frames whose monomials fit ``_BLOCK_BYTES``
-    (the level's widest data, kept in the CPU caches: about 15% faster at 100x100): per
-    block, the convolution's output is copied straight into the monomials' buffer
-    (channels first: the expansion multiplies whole channel slabs), and the GEMM writes
-    (N, P, K), which is the channels-last memory the next strided convolution is fastest
-    on (about 2x). The second SFA's per-field means are folded into a bias where that is
-    safe in the input's dtype (`fold_is_safe`), else subtracted from the monomials."""
+    The input has the mean image subtracted already (by `run_levels`, or by the level
+    below). The expansion and the 1x1 GEMM go in blocks of frames whose monomials fit
+    ``_BLOCK_BYTES`` (the level's widest data, kept in the CPU caches: about 15% faster at
+    100x100): per block, the convolution's output is copied (and clipped, with a cut)
+    straight into the monomials' buffer (channels first: the expansion multiplies whole
+    channel slabs), and the GEMM writes (N, P, K), which is the channels-last memory the
+    next strided convolution is fastest on (about 2x). The second SFA's per-field means
+    are folded into a bias where that is safe in the input's dtype (`fold_is_safe`), else
+    subtracted from the monomials; without a cut after it, the bias also takes the next
+    level's centring."""
     sb, dtype = level.switchboard, img.dtype
-    y = sb.convolve(img - level.mean_image.to(dtype), level.reduce.projection.to(dtype))
+    y = sb.convolve(img, level.reduce.projection.to(dtype))
     n, k, rows, cols = y.shape
     out = level.out
     w = out.projection.to(dtype)  # (M, K)
     m, p = w.shape[0], rows * cols
     degree = level.expansion.degree
     fold = dtype == torch.float64 or fold_is_safe(out.mean, out.projection)
-    bias = _field_bias(out, dtype) if fold else None  # (P, K)
     means = out.mean.to(dtype).T.reshape(m, rows, cols)  # per-field means as an image
+    bias = _field_bias(out, dtype) if fold else None  # (P, K)
+    shift = None if next_mean is None else next_mean.to(dtype).permute(1, 2, 0).reshape(p, -1)
+    if level.cut_out is None and shift is not None:  # one add for both
+        bias, shift = (-shift if bias is None else bias - shift), None
+    cut1, cut2 = level.cut_reduce, level.cut_out
     if y.requires_grad:  # autograd: no buffers written in place
+        y = y if cut1 is None else y.clamp(*cut1)
         e = monomials_along(y, degree, 1)
         e = e if fold else e - means
         z = torch.matmul(e.view(n, m, p).transpose(1, 2), w)
-        z = z + bias if fold else z
+        z = z if bias is None else z + bias
+        z = z if cut2 is None else z.clamp(*cut2)
+        z = z if shift is None else z - shift
         return z.view(n, rows, cols, -1).permute(0, 3, 1, 2)
     per = max(1, _BLOCK_BYTES // (m * p * y.element_size()))
     z = y.new_empty(n, p, w.shape[1])
@@ -203,13 +227,19 @@ def _level(img: Tensor, level: FieldLevel) -> Tensor:
         e = y.new_empty(b, m, rows, cols)
         head = e[:, :k]
         head.copy_(y[a : a + b])
+        if cut1 is not None:
+            head.clamp_(*cut1)
         monomials_along(head, degree, 1, out=e)
         if not fold:
             e.sub_(means)
         # bmm reads the transposed monomials in place
         torch.bmm(e.view(b, m, p).transpose(1, 2), w.expand(b, *w.shape), out=z[a : a + b])
-    if fold:
+    if bias is not None:
         z.add_(bias)
+    if cut2 is not None:
+        z.clamp_(*cut2)
+    if shift is not None:
+        z.sub_(shift)
     return z.view(n, rows, cols, -1).permute(0, 3, 1, 2)
 
 
@@ -217,7 +247,11 @@ def run_levels(levels: Sequence[FieldLevel], x: Tensor) -> Tensor:
     """Flat frames ``(..., T, D)`` through the chained ``levels``: ``(..., T, P*K)`` in
     JoinFields' layout, as the layers one by one give it up to float rounding."""
     first = levels[0].switchboard
-    img = first.image(first.check_input(x))
-    for level in levels:
-        img = _level(img, level)
+    x = first.check_input(x)
+    image = levels[0].mean_image.to(x.dtype)  # (C, H, W)
+    flat = image.flatten() if first.channels_first else image.permute(1, 2, 0).flatten()
+    img = first.image(x.reshape(-1, x.shape[-1]) - flat)  # centred in the frames' own layout
+    for i, level in enumerate(levels):
+        nxt = levels[i + 1].mean_image if i + 1 < len(levels) else None
+        img = _level(img, level, nxt)
     return img.permute(0, 2, 3, 1).reshape(*x.shape[:-1], -1)  # fields-major, K last
