@@ -16,7 +16,8 @@ beside MDP 3.6's hinet network of the same plan on the same Pong frames.
    (tag "collect") and ``--test-steps`` held-out frames per env (tag "analysis") of
    ``train.py task=pong``. Ours: hsfa_stack; MDP: per level of `hsfa_plan` a
    ``Rectangular2dSwitchboard`` and a ``CloneLayer`` of a ``FlowNode`` (noise, SFANode
-   (reduce), noise, QuadraticExpansionNode, SFANode(out)), then the flat top. MDP's fields
+   (reduce), CutoffNode, noise, QuadraticExpansionNode, SFANode(out), CutoffNode), then
+   the flat top (a CutoffNode after each SFANode but the last, as our nn.Hardtanh). MDP's fields
    must tile the grid exactly, hence ``SETTINGS`` (10 px fields at 5, then 3 cells at 2:
    100 -> 19 -> 9 -> 4). Our noise is relative; MDP's NormalNoiseNode gets the same
    absolute std (``input_noise_std`` x the RMS pixel std of the training frames, then
@@ -31,7 +32,8 @@ beside MDP 3.6's hinet network of the same plan on the same Pong frames.
    paddle_y on them, both sides, measured in one run. Without ``--mdp-python`` only our
    column is printed.
 
-OMP_WAIT_POLICY defaults to PASSIVE (see bench_layers.py).
+OMP_WAIT_POLICY defaults to PASSIVE (see bench_layers.py), THP_MEM_ALLOC_ENABLE to 1 (see
+train.py).
 """
 
 from __future__ import annotations
@@ -49,6 +51,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before torch starts OpenMP
+os.environ.setdefault("THP_MEM_ALLOC_ENABLE", "1")  # huge pages, as train.py (see there)
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # bench_layers, _mdp
 
@@ -70,7 +73,7 @@ SETTINGS = {"field": 10, "stride": 5, "level_field": 3, "level_stride": 2}
 #: hsfa_stack's defaults that the MDP network copies (they are left at their defaults here)
 DEFAULTS = {
     name: inspect.signature(ts.hsfa_stack).parameters[name].default
-    for name in ("input_noise_std", "noise_std", "out_features", "top_layers", "degree")
+    for name in ("input_noise_std", "noise_std", "out_features", "top_layers", "degree", "cutoff")
 }
 FORCES = ("ball_x", "ball_y", "paddle_y")
 SLOWEST = 8
@@ -171,18 +174,21 @@ test = np.load(folder + "/test.npy").astype("float64")
 noise = lambda std, d=None: mdp.nodes.NormalNoiseNode(noise_args=(0, std), input_dim=d)
 sfa = lambda k: mdp.nodes.SFANode(output_dim=k, rank_deficit_method="auto")
 quad = mdp.nodes.QuadraticExpansionNode
+bound = cfg["cutoff"]  # our nn.Hardtanh after every SFA but the last
+cut = lambda: [mdp.nodes.CutoffNode(lower_bound=-bound, upper_bound=bound)] if bound else []
 nodes, std = [], cfg["input_std"]
 for lv in cfg["levels"]:
     (h, w, c), (fh, fw), s = lv["in_grid"], lv["field"], lv["stride"]
     sb = mdp.hinet.Rectangular2dSwitchboard(
         in_channels_xy=(w, h), field_channels_xy=(fw, fh), field_spacing_xy=(s, s),
         in_channel_dim=c)
-    block = [noise(std, fh * fw * c), sfa(lv["reduce"]), noise(cfg["std"]), quad(), sfa(lv["out"])]
+    block = [noise(std, fh * fw * c), sfa(lv["reduce"]), *cut(), noise(cfg["std"]), quad()]
+    block += [sfa(lv["out"]), *cut()]
     nodes += [sb, mdp.hinet.CloneLayer(mdp.hinet.FlowNode(mdp.Flow(block)), sb.output_channels)]
     std = cfg["std"]
 nodes += [noise(std), sfa(cfg["out"])]
 for _ in range(cfg["top_layers"] - 1):
-    nodes += [noise(std), quad(), sfa(cfg["out"])]
+    nodes += [*cut(), noise(std), quad(), sfa(cfg["out"])]
 flow = mdp.Flow(nodes)
 t0 = time.perf_counter()
 flow.train([chunks] * len(nodes))
@@ -234,6 +240,7 @@ def compare(args: argparse.Namespace, device: torch.device) -> tuple[list[list[s
             "std": DEFAULTS["noise_std"],
             "out": DEFAULTS["out_features"],
             "top_layers": DEFAULTS["top_layers"],
+            "cutoff": DEFAULTS["cutoff"],
             "repeats": args.mdp_repeats,
         }
         del x, model  # memory for MDP

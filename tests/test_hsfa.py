@@ -146,3 +146,12 @@ def test_fused_forward_equals_layer_by_layer():
     with torch.no_grad():
         plain = torch.nn.Sequential(*irregular)(data.frames)
         torch.testing.assert_close(irregular(data.frames), plain, rtol=0, atol=5e-4)
+
+
+def test_eval_blocks_of_frames_give_one_pass(monkeypatch):
+    data = small_pong(20, frames=800)
+    stack = ts.fit(ts.hsfa_stack((20, 20), seed=0, field=4, stride=2, top_layers=2), data.frames)
+    with torch.no_grad():
+        whole = stack(data.frames)
+        monkeypatch.setattr(stack, "block_values", 37 * 400)  # blocks of 37 frames
+        torch.testing.assert_close(stack(data.frames), whole, rtol=0, atol=1e-5)

@@ -137,17 +137,18 @@ class HierarchicalSFA(nn.Sequential):
     still see every field), and the state_dict is an nn.Sequential's.
 
     In eval mode, when every layer acts on each frame alone, a batch is run in blocks of
-    ``block_frames`` frames, so a level's convolution inputs and outputs stay in the CPU
-    caches."""
+    about ``block_values`` input values (1024 frames of 100x100, 256 of 200x200), so a
+    level's convolution inputs and outputs stay in the CPU caches."""
 
-    block_frames = 1024
+    block_values = 1024 * 100 * 100
 
     def forward(self, x: Tensor) -> Tensor:
         frames = x.numel() // max(1, x.shape[-1]) if isinstance(x, Tensor) and x.ndim else 0
-        if self.training or frames <= self.block_frames or not self._per_frame():
+        block = max(1, self.block_values // max(1, x.shape[-1])) if frames else 1
+        if self.training or frames <= block or not self._per_frame():
             return self._forward(x)
         flat = x.reshape(-1, x.shape[-1])
-        blocks = [self._forward(b) for b in flat.split(self.block_frames)]
+        blocks = [self._forward(b) for b in flat.split(block)]
         y = torch.cat(blocks, 0)
         return y.reshape(*x.shape[:-1], y.shape[-1])
 
