@@ -26,7 +26,9 @@ def test_level_one_fields_scale_with_the_image():
 
     assert default_field((50, 50)) == (10, 5)  # at least 10 pixels
     assert default_field((200, 200)) == (20, 10)  # a tenth of the side
-    assert default_field((160, 210, 3)) == (16, 8)  # the shorter side
+    assert default_field((160, 210, 3)) == (20, 10)  # 16 at 8 does not tile 210; 20 at 10 does
+    assert default_field((84, 84)) == (12, 6)  # Atari frames: 10 at 5 would not tile
+    assert default_field((23, 23)) == (10, 5)  # nothing up to 1.5x tiles: the first choice
     plan = hsfa_plan((200, 200))
     assert (plan[0].field, plan[0].stride) == ((20, 20), 10)
     assert plan[0].out_grid[:2] == (19, 19)  # from there on the 100x100 plan

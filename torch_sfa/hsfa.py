@@ -73,10 +73,17 @@ def default_field(image_shape: Sequence[int]) -> tuple[int, int]:
     side, at least 10 pixels, at half the field. An object then crosses a field in about
     the same number of frames at any resolution: with 10-pixel fields at 200x200 the
     moving ball passes a field in a few frames, is a fast signal there, and the
-    hierarchy loses it (docs/results.md)."""
+    hierarchy loses it (docs/results.md). Where those fields do not tile the frame, the
+    next larger field (up to 1.5x) whose half-stride tiles both sides is taken, so the
+    level runs as a convolution (84x84: 12 at 6); else the first choice (irregular
+    fields, gathered)."""
     side = min(image_shape[0], image_shape[1])
-    field = max(MIN_FIELD, round(side * FIELD_FRACTION))
-    return field, max(1, field // 2)
+    first = max(MIN_FIELD, round(side * FIELD_FRACTION))
+    for field in range(first, min(side, first + first // 2) + 1):
+        stride = max(1, field // 2)
+        if all((n - field) % stride == 0 for n in image_shape[:2]):
+            return field, stride
+    return first, max(1, first // 2)
 
 
 def hsfa_plan(
