@@ -10,7 +10,7 @@ import os
 # PyTorch's CPU allocator puts tensors of 2 MB and more on transparent huge pages when
 # this is set (it reads it once, at its first large allocation, hence before any import):
 # a streamed fit allocates many large chunk-sized tensors per pass, and their 4 KB page
-# faults were half the CPU time of a 200x200 SFA phase (docs/results.md).
+# faults dominated a streamed 200x200 SFA phase (docs/results.md).
 os.environ.setdefault("THP_MEM_ALLOC_ENABLE", "1")
 
 import hydra  # noqa: E402

@@ -198,9 +198,9 @@ def hsfa_stack(
     Cut is ``nn.Hardtanh(-cutoff, cutoff)`` (MDP's ``CutoffNode``): every SFA output but
     the last is clipped to ``cutoff`` standard deviations (SFA outputs have unit
     variance). Without it the quadratic layers extrapolate: a rare event (the ball in a
-    field it seldom visits) gives inputs of 100+ std on new frames, the squares of which
-    the training frames never bounded, and the top's outputs explode there (at 200x200
-    every correlation fell below 0.1; docs/results.md). None or inf: no Cut layers.
+    field it seldom visits) gives inputs far beyond a few std on new frames, the squares
+    of which the training frames never bounded, and the top's outputs explode there
+    (docs/results.md). None or inf: no Cut layers.
 
     Noise (``relative="feature"``): ``input_noise_std`` x the RMS pixel std on the frames,
     ``noise_std`` x the RMS std before every later switchboard and expansion; with a seed,

@@ -20,7 +20,7 @@ image batch, channels first, from the frames to the top, with one op per layer:
 
 After the last level the image goes back to JoinFields' flat ``(..., T, rows*cols*K)``.
 Same results as the layers one by one up to float rounding (tests/layers/
-test_field_levels.py); about 1.5x the frames/s at 100x100 (docs/results.md). Only
+test_field_levels.py), several times faster (docs/results.md). Only
 eval-ready levels qualify: fitted, weight-shared FieldSFAs (the first with the means of
 one image), regular fields, and Noise that is the identity (eval mode or std 0);
 anything else runs layer by layer.
@@ -189,14 +189,13 @@ def _level(img: Tensor, level: FieldLevel, next_mean: Tensor | None) -> Tensor:
 
     The input has the mean image subtracted already (by `run_levels`, or by the level
     below). The expansion and the 1x1 GEMM go in blocks of frames whose monomials fit
-    ``_BLOCK_BYTES`` (the level's widest data, kept in the CPU caches: about 15% faster at
-    100x100): per block, the convolution's output is copied (and clipped, with a cut)
-    straight into the monomials' buffer (channels first: the expansion multiplies whole
-    channel slabs), and the GEMM writes (N, P, K), which is the channels-last memory the
-    next strided convolution is fastest on (about 2x). The second SFA's per-field means
-    are folded into a bias where that is safe in the input's dtype (`fold_is_safe`), else
-    subtracted from the monomials; without a cut after it, the bias also takes the next
-    level's centring."""
+    ``_BLOCK_BYTES`` (the level's widest data, kept in the CPU caches): per block, the
+    convolution's output is copied (and clipped, with a cut) straight into the monomials'
+    buffer (channels first: the expansion multiplies whole channel slabs), and the GEMM
+    writes (N, P, K), which is the channels-last memory the next strided convolution is
+    fastest on. The second SFA's per-field means are folded into a bias where that is
+    safe in the input's dtype (`fold_is_safe`), else subtracted from the monomials;
+    without a cut after it, the bias also takes the next level's centring."""
     sb, dtype = level.switchboard, img.dtype
     y = sb.convolve(img, level.reduce.projection.to(dtype))
     n, k, rows, cols = y.shape
