@@ -21,6 +21,7 @@ over all chunks (in the SFA's matmul dtype) plus its two eigh calls.
 
 OMP_WAIT_POLICY defaults to PASSIVE here: on a shared 2-core machine spinning OpenMP
 threads make LAPACK's eigh up to 10x slower and the timings meaningless.
+THP_MEM_ALLOC_ENABLE defaults to 1, as in train.py (huge pages for large tensors).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ import time
 from pathlib import Path
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before torch starts OpenMP
+os.environ.setdefault("THP_MEM_ALLOC_ENABLE", "1")  # huge pages, as train.py (see there)
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # its helper _mdp
 
