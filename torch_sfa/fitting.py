@@ -29,6 +29,7 @@ The rules `fit` follows, in one place:
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Iterator, Sequence
+from itertools import chain
 from typing import Any
 
 from torch import Tensor, nn
@@ -185,17 +186,21 @@ def _fit_stream(
 
     chunks_per_pass = 0
     for pos, i in enumerate(fittable):
+        chunks = fresh(layers[:i])
+        first = next(chunks, None)  # its size decides whether this pass is kept
+        chunks = chain([] if first is None else [first], chunks)
         if (
             cache_bytes > 0
             and chunks_per_pass
-            and _kept_bytes(fresh(layers[:i]), chunks_per_pass) <= cache_bytes
+            and first is not None
+            and first[0].numel() * first[0].element_size() * chunks_per_pass <= cache_bytes
         ):
-            kept = list(fresh(layers[:i]))
+            kept = list(chunks)
             rest = [j - i for j in fittable[pos:]]
             _fit_in_memory(layers[i:], rest, kept, lambda j, m, i=i: done(j + i, m))
             return
         m = layers[i]
-        counted = _counting(fresh(layers[:i]))
+        counted = _counting(chunks)
         _fit_layer(m, counted)
         chunks_per_pass = counted.count
         done(i, m)
@@ -211,12 +216,6 @@ class _counting:
         for chunk in self.chunks:
             self.count += 1
             yield chunk
-
-
-def _kept_bytes(chunks: Iterator[Chunk], count: int) -> int:
-    """About the bytes of ``count`` chunks like the first of ``chunks``."""
-    x, _ = next(iter(chunks))
-    return x.numel() * x.element_size() * count
 
 
 def _through(prefix: list[nn.Module], chunks: Iterable[Chunk]) -> Iterator[Chunk]:

@@ -37,7 +37,7 @@ def test_stream_equals_in_memory_and_reruns_prefix():
     torch.testing.assert_close(streamed(x), memory(x))
     calls.clear()
     kept = fit(_stack(), stream)  # the second layer's input (600 x 5 floats) fits the cache
-    assert len(calls) == 3  # the first layer's pass, a one-chunk size probe, the kept pass
+    assert len(calls) == 2  # the first layer's pass, then the kept pass (its first chunk sizes it)
     torch.testing.assert_close(kept(x), memory(x))
 
 
