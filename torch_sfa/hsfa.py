@@ -113,10 +113,12 @@ def hsfa_plan(
         raise ArgumentError(owner, "image_shape", image_shape, "must be (H, W) or (H, W, C)")
     dims = _features_of(owner, features)
     top_grid = check_int(owner, "top_grid", top_grid)
-    auto_field, auto_stride = default_field(grid)
-    f = auto_field if field is None else check_int(owner, "field", field)
-    s = (max(1, f // 2) if field is not None else auto_stride) if stride is None else stride
-    s = check_int(owner, "stride", s)
+    if field is None:
+        f, half = default_field(grid)
+    else:
+        f = check_int(owner, "field", field)
+        half = max(1, f // 2)
+    s = half if stride is None else check_int(owner, "stride", stride)
     level_field = check_int(owner, "level_field", level_field)
     level_stride = check_int(owner, "level_stride", level_stride)
     levels: list[HsfaLevel] = []

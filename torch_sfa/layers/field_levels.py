@@ -38,7 +38,7 @@ from torch import Tensor, nn
 from .expansion import PolynomialExpansion, monomials_along
 from .field_sfa import FieldSFA
 from .fields import JoinFields, Switchboard
-from .linalg import fold_is_safe
+from .linalg import fold_is_safe, folded_bias
 from .noise import Noise
 
 #: the expansion and the GEMM after it run in blocks of frames with this many bytes of
@@ -178,11 +178,6 @@ def match_levels(layers: Sequence[nn.Module], i: int, dtype: torch.dtype) -> lis
     return levels
 
 
-def _field_bias(layer: FieldSFA, dtype: torch.dtype) -> Tensor:
-    """The per-field bias -mean_p @ projection, (P, K)."""
-    return -(layer.mean.to(dtype) @ layer.projection.to(dtype))
-
-
 def _level(img: Tensor, level: FieldLevel, next_mean: Tensor | None) -> Tensor:
     """Centred (N, C, H, W) -> (N, K, rows, cols), channels-last in memory: one level,
     its output centred by ``next_mean`` (the next level's mean image) if given.
@@ -204,8 +199,9 @@ def _level(img: Tensor, level: FieldLevel, next_mean: Tensor | None) -> Tensor:
     m, p = w.shape[0], rows * cols
     degree = level.expansion.degree
     fold = dtype == torch.float64 or fold_is_safe(out.mean, out.projection)
-    means = out.mean.to(dtype).T.reshape(m, rows, cols)  # per-field means as an image
-    bias = _field_bias(out, dtype) if fold else None  # (P, K)
+    # the per-field means as a bias (P, K), or as an image to subtract from the monomials
+    bias = folded_bias(out.mean, out.projection, dtype) if fold else None
+    means = None if fold else out.mean.to(dtype).T.reshape(m, rows, cols)
     shift = None if next_mean is None else next_mean.to(dtype).permute(1, 2, 0).reshape(p, -1)
     if level.cut_out is None and shift is not None:  # one add for both
         bias, shift = (-shift if bias is None else bias - shift), None

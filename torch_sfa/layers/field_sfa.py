@@ -8,7 +8,7 @@ import torch
 from torch import Tensor
 
 from .base import FitStats
-from .linalg import fix_signs, fold_is_safe, output_count
+from .linalg import fix_signs, fold_is_safe, folded_bias, output_count
 from .sfa import SFA
 
 #: time steps are processed in blocks of about this many elements (matmul_dtype copies)
@@ -238,7 +238,7 @@ class FieldSFA(SFA):
         if self.shared and (x.dtype == torch.float64 or fold_is_safe(self.mean, self.projection)):
             # one GEMM over all fields (a feature-major x is read in place), then the
             # per-field bias -mean_p @ P
-            bias = -(self.mean.to(proj.dtype) @ proj)  # (P, K)
+            bias = folded_bias(self.mean, self.projection, x.dtype)  # (P, K)
             y = torch.mm(x.reshape(-1, x.shape[-1]), proj).view(*x.shape[:-1], proj.shape[1])
             return y + bias[:, None, :]
         mean = self.mean.to(x.dtype)[:, None, :]

@@ -33,7 +33,7 @@ from torch import Tensor, nn
 from ..errors import ArgumentError
 from .base import ProjectionLayer
 from .data import check_float
-from .linalg import fold_is_safe
+from .linalg import fold_is_safe, folded_bias
 
 
 def _pair(owner: str, name: str, value: int | tuple[int, int]) -> tuple[int, int]:
@@ -167,7 +167,7 @@ class Switchboard(nn.Module):
         t = x.shape[-2]
         proj = layer.projection.to(x.dtype)  # (fh*fw*c, K), features in (fh, fw, c) order
         k = proj.shape[1]
-        bias = -(layer.mean.to(proj.dtype) @ proj)  # (K,), or (P, K) for per-field means
+        bias = folded_bias(layer.mean, layer.projection, x.dtype)  # (K,), or (P, K)
         shared_bias = bias if bias.ndim == 1 else None
         y = self.convolve(self.image(x), proj, shared_bias)  # (L*T, K, r, c)
         y = y.reshape(-1, t, k, self.fields).permute(0, 3, 1, 2)  # (L, P, T, K)

@@ -301,6 +301,12 @@ class Projector:
         return y.reshape(*lead, self.p.shape[1])
 
 
+def folded_bias(mean: Tensor, projection: Tensor, dtype: torch.dtype) -> Tensor:
+    """``-mean @ projection`` in ``dtype``: the bias that ``x @ projection`` needs to give
+    ``(x - mean) @ projection`` ((K,), or (P, K) for per-field means (P, D))."""
+    return -(mean.to(dtype) @ projection.to(dtype))
+
+
 def fold_is_safe(mean: Tensor, projection: Tensor) -> bool:
     """Whether ``x @ P - mean @ P`` keeps float32 precision (``|mean| @ |P|`` not >> 1)."""
     # x @ P - mean @ P loses float32 precision when |mean| @ |P| >> 1 (e.g. pixels 0..255).
