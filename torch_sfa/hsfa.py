@@ -146,10 +146,10 @@ class HierarchicalSFA(nn.Sequential):
     still see every field), and the state_dict is an nn.Sequential's.
 
     In eval mode, when every layer acts on each frame alone, a batch is run in blocks of
-    about ``block_values`` input values (1024 frames of 100x100, 256 of 200x200), so a
+    about ``block_values`` input values (512 frames of 100x100, 128 of 200x200), so a
     level's convolution inputs and outputs stay in the CPU caches."""
 
-    block_values = 1024 * 100 * 100
+    block_values = 512 * 100 * 100
 
     def forward(self, x: Tensor) -> Tensor:
         frames = x.numel() // max(1, x.shape[-1]) if isinstance(x, Tensor) and x.ndim else 0

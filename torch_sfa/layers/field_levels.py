@@ -178,21 +178,41 @@ def match_levels(layers: Sequence[nn.Module], i: int, dtype: torch.dtype) -> lis
     return levels
 
 
-def _level(img: Tensor, level: FieldLevel, next_mean: Tensor | None) -> Tensor:
-    """Centred (N, C, H, W) -> (N, K, rows, cols), channels-last in memory: one level,
-    its output centred by ``next_mean`` (the next level's mean image) if given.
+def _centred_convolution(img: Tensor, level: FieldLevel, weight: Tensor) -> Tensor:
+    """The level's convolution of ``img`` minus its mean image, centred in blocks of
+    frames of `_BLOCK_BYTES` into one reused buffer: a whole-batch ``img - mean`` is a
+    fresh tensor as large as the input, which the allocator maps anew on every call, and
+    its page faults cost more than the subtraction (docs/results.md)."""
+    mean = level.mean_image.to(img.dtype)
+    if img.requires_grad:
+        return level.switchboard.convolve(img - mean, weight)
+    per = max(1, _BLOCK_BYTES // (img[0].numel() * img.element_size()))
+    buf = torch.empty_like(img[:per])
+    parts = []
+    for a in range(0, img.shape[0], per):
+        block = buf[: min(per, img.shape[0] - a)]
+        torch.sub(img[a : a + per], mean, out=block)
+        parts.append(level.switchboard.convolve(block, weight))
+    return parts[0] if len(parts) == 1 else torch.cat(parts)
 
-    The input has the mean image subtracted already (by `run_levels`, or by the level
-    below). The expansion and the 1x1 GEMM go in blocks of frames whose monomials fit
-    ``_BLOCK_BYTES`` (the level's widest data, kept in the CPU caches): per block, the
-    convolution's output is copied (and clipped, with a cut) straight into the monomials'
-    buffer (channels first: the expansion multiplies whole channel slabs), and the GEMM
-    writes (N, P, K), which is the channels-last memory the next strided convolution is
-    fastest on. The second SFA's per-field means are folded into a bias where that is
-    safe in the input's dtype (`fold_is_safe`), else subtracted from the monomials;
-    without a cut after it, the bias also takes the next level's centring."""
+
+def _level(img: Tensor, level: FieldLevel, next_mean: Tensor | None, centre: bool) -> Tensor:
+    """(N, C, H, W) -> (N, K, rows, cols), channels-last in memory: one level, its output
+    centred by ``next_mean`` (the next level's mean image) if given.
+
+    The input is centred here (``centre``: the frames) or has the mean image subtracted
+    already (by the level below). The expansion and the 1x1 GEMM go in blocks of frames
+    whose monomials fit ``_BLOCK_BYTES`` (the level's widest data, kept in the CPU
+    caches): per block, the convolution's output is copied (and clipped, with a cut)
+    straight into the monomials' buffer (channels first: the expansion multiplies whole
+    channel slabs), and the GEMM writes (N, P, K), the channels-last memory the next
+    strided convolution is fastest on; the bias, cut and shift follow on the block.
+    The second SFA's per-field means are folded into a bias where that is safe in the
+    input's dtype (`fold_is_safe`), else subtracted from the monomials; without a cut
+    after it, the bias also takes the next level's centring."""
     sb, dtype = level.switchboard, img.dtype
-    y = sb.convolve(img, level.reduce.projection.to(dtype))
+    weight = level.reduce.projection.to(dtype)
+    y = _centred_convolution(img, level, weight) if centre else sb.convolve(img, weight)
     n, k, rows, cols = y.shape
     out = level.out
     w = out.projection.to(dtype)  # (M, K)
@@ -221,20 +241,23 @@ def _level(img: Tensor, level: FieldLevel, next_mean: Tensor | None) -> Tensor:
         b = min(per, n - a)
         e = y.new_empty(b, m, rows, cols)
         head = e[:, :k]
-        head.copy_(y[a : a + b])
-        if cut1 is not None:
-            head.clamp_(*cut1)
+        if cut1 is None:
+            head.copy_(y[a : a + b])
+        else:
+            torch.clamp(y[a : a + b], *cut1, out=head)
         monomials_along(head, degree, 1, out=e)
         if not fold:
             e.sub_(means)
-        # bmm reads the transposed monomials in place
-        torch.bmm(e.view(b, m, p).transpose(1, 2), w.expand(b, *w.shape), out=z[a : a + b])
-    if bias is not None:
-        z.add_(bias)
-    if cut2 is not None:
-        z.clamp_(*cut2)
-    if shift is not None:
-        z.sub_(shift)
+        # bmm reads the transposed monomials in place; the block's outputs are still in
+        # the caches for the bias, the cut and the shift
+        zb = z[a : a + b]
+        torch.bmm(e.view(b, m, p).transpose(1, 2), w.expand(b, *w.shape), out=zb)
+        if bias is not None:
+            zb.add_(bias)
+        if cut2 is not None:
+            zb.clamp_(*cut2)
+        if shift is not None:
+            zb.sub_(shift)
     return z.view(n, rows, cols, -1).permute(0, 3, 1, 2)
 
 
@@ -243,10 +266,8 @@ def run_levels(levels: Sequence[FieldLevel], x: Tensor) -> Tensor:
     JoinFields' layout, as the layers one by one give it up to float rounding."""
     first = levels[0].switchboard
     x = first.check_input(x)
-    image = levels[0].mean_image.to(x.dtype)  # (C, H, W)
-    flat = image.flatten() if first.channels_first else image.permute(1, 2, 0).flatten()
-    img = first.image(x.reshape(-1, x.shape[-1]) - flat)  # centred in the frames' own layout
+    img = first.image(x.reshape(-1, x.shape[-1]))
     for i, level in enumerate(levels):
         nxt = levels[i + 1].mean_image if i + 1 < len(levels) else None
-        img = _level(img, level, nxt)
+        img = _level(img, level, nxt, centre=i == 0)
     return img.permute(0, 2, 3, 1).reshape(*x.shape[:-1], -1)  # fields-major, K last
