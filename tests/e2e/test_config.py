@@ -35,7 +35,7 @@ def options(group: str) -> list[str]:
 
 
 def test_groups_have_the_documented_options():
-    assert options("task") == ["cartpole", "pong", "pong_hard"]
+    assert options("task") == ["ale_pong", "cartpole", "pong", "pong_hard"]
     assert set(options("features")) >= {
         "sfa",
         "pca",
@@ -56,7 +56,7 @@ def test_groups_have_the_documented_options():
 def test_every_option_composes_and_validates(group, option):
     cfg = compose_cfg([f"{group}={option}"])
     OmegaConf.resolve(cfg)
-    if group == "features" or option in ("pong", "cartpole"):
+    if group == "features" or option in ("pong", "cartpole", "ale_pong"):
         assert cfg[group].name == option
     elif group == "task":  # a preset of a task (pong_hard): the env it builds is the task's
         assert option.startswith(cfg.task.name + "_")

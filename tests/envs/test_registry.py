@@ -22,7 +22,7 @@ from torch_sfa.errors import ArgumentError
 
 
 def test_tasks_and_lookup():
-    assert task_names() == ("cartpole", "pong")
+    assert task_names() == ("ale_pong", "cartpole", "pong")
     assert TASKS["pong"] is PONG and TASKS["cartpole"] is CARTPOLE
     assert PONG.params_type is PongParams and CARTPOLE.params_type is CartPoleParams
     assert get_dynamics("pong") is PONG and get_dynamics(CARTPOLE) is CARTPOLE
@@ -35,7 +35,7 @@ def test_unknown_task(name):
     with pytest.raises(ArgumentError, match=r"make_env: task is not a known task") as err:
         make_env(name, 2)
     assert err.value.name == "task" and err.value.value == name
-    assert "cartpole, pong" in str(err.value)
+    assert "ale_pong, cartpole, pong" in str(err.value)
 
 
 def _same(a, b):

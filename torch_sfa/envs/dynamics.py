@@ -67,21 +67,26 @@ class Dynamics:
         Raises ``ArgumentError`` naming the field: a keyword given together with
         ``params``, a keyword that is not a field, or a ``params`` of the wrong type.
         """
-        kind = self.params_type.__name__
-        if params is not None:
-            if not isinstance(params, self.params_type):
-                raise ArgumentError(self.name, "params", params, f"must be a {kind}")
-            if fields:
-                key = next(iter(fields))
-                why = f"conflicts with params= (set {kind} fields in params or as keywords)"
-                raise ArgumentError(self.name, key, fields[key], why)
-            return params
-        known = [f.name for f in dataclasses.fields(self.params_type)]
-        for key, value in fields.items():
-            if key not in known:
-                why = f"is not a {kind} field (fields: {', '.join(known)})"
-                raise ArgumentError(self.name, key, value, why)
-        return self.params_type(**fields)
+        return check_params(self.name, self.params_type, params, fields)
+
+
+def check_params(owner: str, params_type: type, params: Any, fields: dict[str, Any]) -> Any:
+    """``make_params`` of a task (``Dynamics`` or ``GymTask``) named ``owner``."""
+    kind = params_type.__name__
+    if params is not None:
+        if not isinstance(params, params_type):
+            raise ArgumentError(owner, "params", params, f"must be a {kind}")
+        if fields:
+            key = next(iter(fields))
+            why = f"conflicts with params= (set {kind} fields in params or as keywords)"
+            raise ArgumentError(owner, key, fields[key], why)
+        return params
+    known = [f.name for f in dataclasses.fields(params_type)]
+    for key, value in fields.items():
+        if key not in known:
+            why = f"is not a {kind} field (fields: {', '.join(known)})"
+            raise ArgumentError(owner, key, value, why)
+    return params_type(**fields)
 
 
 def where_state(mask: Tensor, a: Any, b: Any) -> Any:

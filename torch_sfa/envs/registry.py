@@ -1,8 +1,10 @@
 """The task registry: the one list of tasks, by the name a config uses (``task.name``).
 
-``TASKS`` maps a task name to its ``Dynamics`` (which carries its params type);
-``make_env`` builds a ``VectorEnv`` of a named task or of any ``Dynamics``. A new task is
-one module with its pure functions and ``Dynamics`` plus one entry here.
+``TASKS`` maps a task name to its ``Dynamics`` (a synthetic task: pure torch functions) or
+``GymTask`` (a Gymnasium env, e.g. ALE Pong); both carry their params type, frame shape and
+driving-force names. ``make_env`` builds the vector env of a named task: a ``VectorEnv``
+of a ``Dynamics``, a ``GymnasiumEnv`` of a ``GymTask``. A new task is one module with its
+``Dynamics`` (or ``GymTask``) plus one entry here.
 """
 
 from __future__ import annotations
@@ -13,12 +15,17 @@ from typing import Any
 
 from torch_sfa.errors import ArgumentError
 
-from .base import VectorEnv
+from .ale_pong import ALE_PONG
+from .base import ENV_OPTIONS, VectorEnv
 from .cartpole import CARTPOLE
 from .dynamics import Dynamics
+from .gym_task import GymTask
 from .pong import PONG
 
-TASKS: Mapping[str, Dynamics] = MappingProxyType({"pong": PONG, "cartpole": CARTPOLE})
+Task = Dynamics | GymTask
+TASKS: Mapping[str, Task] = MappingProxyType(
+    {"pong": PONG, "cartpole": CARTPOLE, "ale_pong": ALE_PONG}
+)
 
 
 def task_names() -> tuple[str, ...]:
@@ -26,13 +33,13 @@ def task_names() -> tuple[str, ...]:
     return tuple(sorted(TASKS))
 
 
-def get_dynamics(task: str | Dynamics) -> Dynamics:
-    """The ``Dynamics`` of a task name, or ``task`` itself when it is one.
+def get_dynamics(task: str | Task) -> Task:
+    """The ``Dynamics`` (or ``GymTask``) of a task name, or ``task`` itself when it is one.
 
     An unknown name raises ``ArgumentError("make_env", "task", name, ...)`` listing the
     known names.
     """
-    if isinstance(task, Dynamics):
+    if isinstance(task, (Dynamics, GymTask)):
         return task
     if isinstance(task, str) and task in TASKS:
         return TASKS[task]
@@ -40,8 +47,9 @@ def get_dynamics(task: str | Dynamics) -> Dynamics:
     raise ArgumentError("make_env", "task", task, why)
 
 
-def make_env(task: str | Dynamics, num_envs: int, params: Any = None, **kwargs: Any) -> VectorEnv:
-    """``num_envs`` environments of ``task`` (a name in ``TASKS`` or a ``Dynamics``).
+def make_env(task: str | Task, num_envs: int, params: Any = None, **kwargs: Any) -> Any:
+    """``num_envs`` environments of ``task`` (a name in ``TASKS``, a ``Dynamics`` or a
+    ``GymTask``).
 
     ``params``: an instance of the task's params type, or None for one built from the
     params-field keywords (the rest default); the ``VectorEnv`` options (``time_frame``,
@@ -49,4 +57,8 @@ def make_env(task: str | Dynamics, num_envs: int, params: Any = None, **kwargs: 
     values raise ``ArgumentError`` naming the field (``image_size``) or option (``num_envs``).
     ``make_env("pong", 8, image_size=20, seed=0)`` equals ``Pong(8, 20, seed=0)``.
     """
-    return VectorEnv.build(get_dynamics(task), num_envs, params, **kwargs)
+    found = get_dynamics(task)
+    if isinstance(found, Dynamics):
+        return VectorEnv.build(found, num_envs, params, **kwargs)
+    options = {k: kwargs.pop(k) for k in ENV_OPTIONS if k in kwargs}
+    return found.make(found.make_params(params, **kwargs), num_envs, **options)

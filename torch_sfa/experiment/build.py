@@ -124,6 +124,10 @@ def build_task(node: DictConfig) -> Task:
         params = TASKS[name].params_type(**fields)
     except ArgumentError as err:
         raise ConfigError(f"task.{err.name}", err.value, err.why) from err
+    missing = getattr(TASKS[name], "missing", None)  # a GymTask's optional extra
+    why = missing() if missing is not None else None
+    if why is not None:
+        raise ConfigError("task.name", name, why)
     settings = {k: float(v) if isinstance(v, int) else v for k, v in _plain(node.walk).items()}
     aim_keys = set(inspect.signature(AimedWalk).parameters) - set(WALK_EXCLUDED)
     aimed = {k: v for k, v in settings.items() if k in aim_keys}

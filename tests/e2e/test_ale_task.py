@@ -1,0 +1,38 @@
+"""task=ale_pong through the experiment layer: a tiny run on the real emulator (flat SFA on
+downsampled frames, hsfa on the full playfield, the RAM driving force as policy input), and
+the clear error where the atari extra is missing."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import pytest
+
+from torch_sfa.envs import ale_pong
+from torch_sfa.errors import ConfigError
+from torch_sfa.experiment import build, run
+
+from .conftest import compose_cfg, tiny_cfg
+
+ALE = ["task=ale_pong", "task.image_size=10", "rl.max_steps=20", "collect.frames=240"]
+
+
+def test_missing_extra_is_a_config_error_before_any_work(monkeypatch):
+    monkeypatch.setitem(sys.modules, "ale_py", None)  # import ale_py now fails
+    with pytest.raises(ConfigError, match="atari extra") as err:
+        build(compose_cfg(["task=ale_pong"]))
+    assert err.value.key == "task.name"
+    with pytest.raises(ImportError, match="atari extra"):
+        ale_pong.AlePong(1)
+
+
+@pytest.mark.parametrize(
+    "features", [["features=sfa"], ["features=driving_force"], ["features=pca"]]
+)
+def test_tiny_runs(tmp_path, features):
+    pytest.importorskip("ale_py", reason='needs the atari extra: pip install -e ".[atari]"')
+    run(tiny_cfg(tmp_path, *ALE, "analysis.frames=120", *features))
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert set(metrics["correlation"]) == set(ale_pong.DRIVING_FORCE_NAMES)
+    assert metrics["env_steps"] > 0
