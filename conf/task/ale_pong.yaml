@@ -17,4 +17,5 @@ walk:                # the SFA phase's random walk: a uniform random action in [
   rate: 1.0          # (down / no-op / up in thirds) held until it is re-drawn, with
   noise: 0.0         # probability retarget_prob per step
   retarget_prob: 0.2
-  aim_prob: 0.0      # AimedWalk is for the synthetic Pong only
+  aim_prob: 0.2      # torch_sfa.envs.AleAimedWalk: on 20% of the approaches the paddle
+  aim_spread: 8.0    # follows the ball (+-8 pixels), so rallies come into the data

@@ -43,6 +43,11 @@ RAM = {"ball_x": 49, "ball_y": 54, "paddle_y": 51, "opponent_y": 50}
 DRIVING_FORCE_NAMES = ("ball_x", "ball_y", "paddle_y", "opponent_y", "ball_in_play")
 #: LEFT (down), NOOP, RIGHT (up) in ALE's minimal Pong action set
 ACTIONS = (3, 0, 2)
+#: the player's paddle RAM y (its top) minus the ball's RAM y where the ball meets the
+#: paddle's middle (measured on frames: top row = RAM[51] - 48, 16 rows; ball row =
+#: RAM[54] - 47); and about the pixels an agent step moves the paddle, over 3
+PADDLE_TO_BALL = 7.0
+PIXELS_PER_ACTION = 10.0
 
 
 @dataclass(frozen=True)
@@ -142,6 +147,12 @@ def AlePong(num_envs: int, params: AlePongParams | None = None, **kwargs: Any) -
     return make(ALE_PONG.make_params(params, **kwargs), num_envs, **options)
 
 
+def _aimed_walk(walk: Any, **kwargs: Any) -> Any:
+    from .ale_aimed_walk import AleAimedWalk
+
+    return AleAimedWalk(walk, **kwargs)
+
+
 ALE_PONG = GymTask(
     name="ALE Pong",
     params_type=AlePongParams,
@@ -149,6 +160,7 @@ ALE_PONG = GymTask(
     frame_shape=frame_shape,
     driving_force_names=DRIVING_FORCE_NAMES,
     missing=missing,
+    aimed_walk=_aimed_walk,
 )
 
 __all__ = ["ALE_PONG", "AlePong", "AlePongParams"]

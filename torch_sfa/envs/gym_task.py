@@ -31,6 +31,8 @@ class GymTask:
     frame_shape: Callable[[Any], tuple[int, int]]
     driving_force_names: tuple[str, ...]
     missing: Callable[[], str | None]
+    #: the task's ``AimedWalk`` (same keywords: walk, aim_prob, aim_spread, seed), if any
+    aimed_walk: Callable[..., Any] | None = None
 
     def __post_init__(self) -> None:
         if not dataclasses.is_dataclass(self.params_type):

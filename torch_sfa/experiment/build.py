@@ -131,19 +131,20 @@ def build_task(node: DictConfig) -> Task:
     settings = {k: float(v) if isinstance(v, int) else v for k, v in _plain(node.walk).items()}
     aim_keys = set(inspect.signature(AimedWalk).parameters) - set(WALK_EXCLUDED)
     aimed = {k: v for k, v in settings.items() if k in aim_keys}
-    walk = Walk({k: v for k, v in settings.items() if k not in aim_keys}, aimed)
-    try:
-        RandomWalk(**walk.random_walk)
-        if aimed:
-            AimedWalk(RandomWalk(), **aimed)
-    except ArgumentError as err:
-        raise ConfigError(f"task.walk.{err.name}", err.value, err.why) from err
-    if aimed.get("aim_prob") and name != "pong":
+    aimer = AimedWalk if name == "pong" else getattr(TASKS[name], "aimed_walk", None)
+    if aimed.get("aim_prob") and aimer is None:
         raise ConfigError(
             "task.walk.aim_prob",
             aimed["aim_prob"],
-            "must be 0 or null: only Pong has a ball to aim at",
+            "must be 0 or null: only Pong and ALE Pong have a ball to aim at",
         )
+    walk = Walk({k: v for k, v in settings.items() if k not in aim_keys}, aimed, aimer)
+    try:
+        RandomWalk(**walk.random_walk)
+        if aimed and aimer is not None:
+            aimer(RandomWalk(), **aimed)
+    except ArgumentError as err:
+        raise ConfigError(f"task.walk.{err.name}", err.value, err.why) from err
     return Task(name, params, bool(node.time_frame), walk)
 
 

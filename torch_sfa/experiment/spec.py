@@ -26,20 +26,22 @@ OptimizerFactory = Callable[[Tensor, int], Any]
 @dataclass(frozen=True)
 class Walk:
     """The SFA phase's policy: ``RandomWalk`` keywords and, when ``aimed["aim_prob"]`` > 0,
-    ``AimedWalk`` keywords around it."""
+    the task's aimed walk (``aimer``: ``AimedWalk`` for Pong, ``AleAimedWalk`` for ALE
+    Pong; None: ``AimedWalk``) around it with the ``aimed`` keywords."""
 
     random_walk: Mapping[str, Any]
     aimed: Mapping[str, Any] = field(default_factory=dict)
+    aimer: Callable[..., Any] | None = None
 
     def make(self, seed: int) -> Policy:
-        """``RandomWalk(seed + 1)``, wrapped in ``AimedWalk(seed + 2)`` when aiming
-        (Pong: return a share of the balls, docs/results.md)."""
+        """``RandomWalk(seed + 1)``, wrapped in the aimed walk (``seed + 2``) when aiming
+        (return a share of the balls, docs/results.md)."""
         from torch_sfa.envs import AimedWalk, RandomWalk
 
         walk = RandomWalk(**self.random_walk, seed=seed + 1)
         if not self.aimed.get("aim_prob"):
             return walk
-        return AimedWalk(walk, **self.aimed, seed=seed + 2)
+        return (self.aimer or AimedWalk)(walk, **self.aimed, seed=seed + 2)
 
 
 @dataclass(frozen=True)

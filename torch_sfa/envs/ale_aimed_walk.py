@@ -1,0 +1,82 @@
+"""``AleAimedWalk``: the ALE Pong form of ``AimedWalk``, read from the console's RAM.
+
+As on the synthetic Pong, a random policy misses nearly every ball: a third of its frames
+have no ball in play (between points), and the ball is seen going one way only. On a
+fraction ``aim_prob`` of the ball's approaches the paddle instead follows the ball
+(``ball_y`` + a random offset in ``[-aim_spread, aim_spread]`` pixels), so rallies come
+into the data; between them the paddle wanders as the random walk drives it
+(docs/results.md has what it buys).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from torch_sfa.seeding import seeded_generator
+
+from .ale_pong import DRIVING_FORCE_NAMES, PADDLE_TO_BALL, PIXELS_PER_ACTION
+from .checks import check_number
+from .collect import RandomWalk
+
+_COL = {name: i for i, name in enumerate(DRIVING_FORCE_NAMES)}
+
+
+class AleAimedWalk:
+    """``RandomWalk`` for ALE Pong that follows the ball on a fraction of its approaches.
+
+    An approach starts when the ball in play starts moving towards the player (``ball_x``
+    growing; RAM units are pixels); an env then aims with probability ``aim_prob`` at
+    ``ball_y + offset`` (offset uniform in ``[-aim_spread, aim_spread]``) until the
+    approach ends: action ``clamp((paddle - target) / PIXELS_PER_ACTION, -1, 1)`` (up is
+    positive; the paddle's RAM y is its top, ``PADDLE_TO_BALL`` pixels above the line of a
+    centred ball). Holds its own generator."""
+
+    def __init__(
+        self,
+        walk: RandomWalk,
+        *,
+        aim_prob: float = 0.2,
+        aim_spread: float = 8.0,
+        seed: int | None = None,
+    ) -> None:
+        check_number("AleAimedWalk", "aim_prob", aim_prob, maximum=1.0)
+        check_number("AleAimedWalk", "aim_spread", aim_spread)
+        self.walk, self.aim_prob, self.aim_spread, self.seed = walk, aim_prob, aim_spread, seed
+        self.generator: torch.Generator | None = None
+        self.aiming: Tensor | None = None
+        self.offset: Tensor | None = None
+        self.last_x: Tensor | None = None
+        self.was_approaching: Tensor | None = None
+
+    def reset(self, num_envs: int, device: torch.device, dtype: torch.dtype) -> None:
+        """No env aims yet (reseeding if a seed was given)."""
+        self.generator = seeded_generator(self.seed, device)
+        self.aiming = torch.zeros(num_envs, device=device, dtype=torch.bool)
+        self.offset = torch.zeros(num_envs, device=device, dtype=dtype)
+        self.last_x = torch.full((num_envs,), float("inf"), device=device, dtype=dtype)
+        self.was_approaching = torch.zeros(num_envs, device=device, dtype=torch.bool)
+
+    def __call__(self, obs: Tensor, env) -> Tensor:
+        names = tuple(getattr(env, "driving_force_names", ()))
+        if names != DRIVING_FORCE_NAMES:
+            raise TypeError(f"AleAimedWalk: needs ALE Pong's driving force, got {names}")
+        action = self.walk(obs, env)
+        b, device, dtype = env.num_envs, env.device, action.dtype
+        if self.aiming is None or self.aiming.shape[0] != b or self.aiming.device != device:
+            self.reset(b, device, dtype)
+        assert self.aiming is not None and self.offset is not None and self.last_x is not None
+        assert self.was_approaching is not None
+        force = env.driving_force.to(dtype)
+        x, in_play = force[:, _COL["ball_x"]], force[:, _COL["ball_in_play"]] > 0
+        approaching = in_play & (x > self.last_x)  # the first frame of a serve is not
+        new = approaching & ~self.was_approaching
+        draw = torch.rand(b, generator=self.generator, device=device) < self.aim_prob
+        spread = torch.rand(b, generator=self.generator, device=device, dtype=dtype)
+        self.offset = torch.where(new, (2.0 * spread - 1.0) * self.aim_spread, self.offset)
+        self.aiming = torch.where(new, draw, self.aiming & approaching)
+        self.was_approaching = approaching
+        self.last_x = torch.where(in_play, x, torch.full_like(x, float("inf")))
+        target = force[:, _COL["ball_y"]] - PADDLE_TO_BALL + self.offset
+        aimed = ((force[:, _COL["paddle_y"]] - target) / PIXELS_PER_ACTION).clamp(-1.0, 1.0)
+        return torch.where(self.aiming, aimed, action)
