@@ -33,7 +33,8 @@ import yaml
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from omegaconf import OmegaConf, open_dict  # noqa: E402
+from hydra import compose, initialize_config_dir  # noqa: E402
+from omegaconf import open_dict  # noqa: E402
 from results_fig4_9 import launch  # noqa: E402
 
 import torch_sfa as ts  # noqa: E402
@@ -44,15 +45,18 @@ from torch_sfa.experiment.sfa_phase import experiment_walk_data, restore_feature
 from torch_sfa.rl import rollout  # noqa: E402
 from torch_sfa.seeding import seeded_generator  # noqa: E402
 
+CONF = Path(__file__).resolve().parents[1] / "conf"
 IN_PLAY = DRIVING_FORCE_NAMES.index("ball_in_play")
 FULL_GAME = 27000  # agent steps: ALE's 108,000 emulator frames at frame skip 4
 
 
 def experiment(job: Path):
-    cfg = OmegaConf.create(yaml.safe_load((job / ".hydra" / "config.yaml").read_text()))
+    """The job's ``Experiment``, composed again from its overrides (nothing is written)."""
+    overrides = yaml.safe_load((job / ".hydra" / "overrides.yaml").read_text())
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        cfg = compose("config", overrides=[*overrides, "device=cpu"])
     with open_dict(cfg):
         cfg.paths.output_dir = str(job)
-        cfg.device = "cpu"
     return build(cfg)
 
 

@@ -28,7 +28,14 @@ def test_missing_extra_is_a_config_error_before_any_work(monkeypatch):
 
 
 @pytest.mark.parametrize(
-    "features", [["features=sfa"], ["features=driving_force"], ["features=pca"]]
+    "features",
+    [
+        ["features=sfa"],
+        ["features=driving_force"],
+        ["features=pca"],
+        ["features=sfa", "collect.stream=true"],  # each pass re-walks the emulator
+    ],
+    ids=["sfa", "driving_force", "pca", "sfa-streamed"],
 )
 def test_tiny_runs(tmp_path, features):
     pytest.importorskip("ale_py", reason='needs the atari extra: pip install -e ".[atari]"')

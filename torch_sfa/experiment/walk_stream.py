@@ -14,9 +14,10 @@ them. The contract:
 - Chunks are blocks of ``plan.group_envs`` environments x ``plan.block_steps`` steps
   (``plan_chunks``): ``(G, S, D)`` float32 frames on the device, their driving force
   ``(G, S, F)`` and episode starts ``(G, S)``, split as evenly as the sizes allow.
-- With a time frame (``task.time_frame``: pairs of frames) each group of environments is
-  instead its own walk, seeded by ``group_seed(seed, tag, g)`` (group 0: ``collect_walk_data``'s
-  seed), re-stepped on every pass.
+- With a time frame (``task.time_frame``: pairs of frames), and for tasks that have no pure
+  renderer (a Gymnasium env, ``GymTask``: its state is inside the emulator), each group of
+  environments is instead its own walk, seeded by ``group_seed(seed, tag, g)`` (group 0:
+  ``collect_walk_data``'s seed), re-stepped on every pass.
 - Memory: one chunk of frames is at most ``chunk_mb`` MiB, whatever ``frames`` is; the
   chunk never holds fewer than ``MIN_BLOCK_STEPS`` steps of one env.
 - A time difference across a block boundary is lost (MDP's SFANode does the same: its
@@ -164,7 +165,7 @@ class WalkStream:
 
     def __call__(self) -> Iterator[WalkChunk]:
         plan = self.plan
-        if self.task.time_frame:  # frames are pairs: re-walk each group (see module doc)
+        if self.task.time_frame or not self._renders:  # re-walk each group (module doc)
             for g, n in enumerate(plan.groups):
                 yield from self._group(g, n, plan.blocks)
             return
@@ -176,6 +177,14 @@ class WalkStream:
                 yield walk.chunk(slice(e0, e0 + n), slice(t0, t0 + length), self.source, g)
                 t0 += length
             e0 += n
+
+    @property
+    def _renders(self) -> bool:
+        """Whether the task re-renders recorded states (a ``Dynamics``)."""
+        from torch_sfa.envs import Dynamics
+        from torch_sfa.envs.registry import get_dynamics
+
+        return isinstance(get_dynamics(self.task.name), Dynamics)
 
     @functools.cached_property
     def recorded(self) -> RecordedWalk:
