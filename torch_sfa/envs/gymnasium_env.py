@@ -17,7 +17,9 @@ limit (``TimeLimit``, in agent steps), the driving force (a user function of the
 recorded into ``info``); then on the whole batch in torch: to float in ``[0, 1]`` (uint8 /
 255, a float Box by its bounds), grayscale (ITU-R 601 luma, as torchvision and ALE),
 ``crop`` ``(top, left, height, width)`` (torchvision's order), ``resize`` with
-antialiasing (bilinear, torchvision's ``Resize(antialias=True)``).
+antialiasing: ``resize_mode="bilinear"`` (torchvision's and Pillow's antialiased bilinear)
+or ``"area"`` (pixel-area averages, OpenCV's ``INTER_AREA`` as in Gymnasium's
+``AtariPreprocessing``; block means for integer factors, and cheaper).
 
 ``active``: Gymnasium vector envs step every env, so an inactive env is still stepped
 (with its mapped action) underneath, and its outputs are held: same frame and driving
@@ -97,6 +99,7 @@ class GymnasiumEnv:
         grayscale: bool = True,
         crop: tuple[int, int, int, int] | None = None,
         resize: tuple[int, int] | None = None,
+        resize_mode: str = "bilinear",
         frame_skip: int = 1,
         max_pool: bool = False,
         max_steps: int | None = None,
@@ -122,6 +125,9 @@ class GymnasiumEnv:
             max_steps = check_int(owner, "max_steps", max_steps, 1)
         if vectorization not in ("sync", "async"):
             raise ArgumentError(owner, "vectorization", vectorization, "must be sync or async")
+        if resize_mode not in ("bilinear", "area"):
+            raise ArgumentError(owner, "resize_mode", resize_mode, "must be bilinear or area")
+        self.resize_mode = resize_mode
         self.driving_force_names = tuple(str(n) for n in driving_force_names)
         if driving_force is None and self.driving_force_names:
             why = "name columns of a driving_force function, and none was given"
@@ -243,7 +249,10 @@ class GymnasiumEnv:
             x = x[..., :3]
         if self._resize is not None:
             img = x[:, None] if x.ndim == 3 else x.permute(0, 3, 1, 2)
-            img = F.interpolate(img, self._resize, mode="bilinear", antialias=True)
+            if self.resize_mode == "area":
+                img = F.interpolate(img, self._resize, mode="area")
+            else:
+                img = F.interpolate(img, self._resize, mode="bilinear", antialias=True)
             x = img[:, 0] if x.ndim == 3 else img.permute(0, 2, 3, 1)
         return x.to(self.dtype)
 
