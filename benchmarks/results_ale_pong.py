@@ -4,9 +4,9 @@ the RAM driving force and on PCA, from one ``train.py -m`` sweep.
     python benchmarks/results_ale_pong.py --sweep-dir outputs/multirun/ale_pong_rl \\
         --launch task=ale_pong features=driving_force,pca,sfa rl.runs=3 rl.episodes=200 seed=0
 
-(without ``--launch`` it reads an existing sweep). Per job it reads ``metrics.json`` (the
-run's correlations on all held-out frames, its rewards), then rebuilds the fitted policy
-features from ``checkpoint.pt`` (``weights_only``) to add:
+(without ``--launch`` it reads an existing sweep, or one run's dir). Per job it reads
+``metrics.json`` (the run's correlations on all held-out frames, its rewards), then rebuilds
+the fitted policy features from ``checkpoint.pt`` (``weights_only``) to add:
 
 - the best |corr| of the policy's features with ball_x and ball_y on the held-out frames
   where the ball is in play (``ball_in_play``: between points RAM[54] is 0 and the ball has
@@ -54,7 +54,8 @@ def experiment(job: Path):
     """The job's ``Experiment``, composed again from its overrides (nothing is written)."""
     overrides = yaml.safe_load((job / ".hydra" / "overrides.yaml").read_text())
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        cfg = compose("config", overrides=[*overrides, "device=cpu"])
+        keep = [o for o in overrides if not o.startswith("hydra.")]
+        cfg = compose("config", overrides=[*keep, "device=cpu"])
     with open_dict(cfg):
         cfg.paths.output_dir = str(job)
     return build(cfg)
@@ -105,7 +106,10 @@ def main(argv: list[str] | None = None) -> None:
     args = p.parse_args(argv)
     if args.launch:
         launch(args.sweep_dir, args.launch)
-    jobs = sorted(j for j in args.sweep_dir.iterdir() if (j / "metrics.json").is_file())
+    if (args.sweep_dir / "metrics.json").is_file():  # one run's dir
+        jobs = [args.sweep_dir]
+    else:
+        jobs = sorted(j for j in args.sweep_dir.iterdir() if (j / "metrics.json").is_file())
     if not jobs:
         raise SystemExit(f"no finished jobs under {args.sweep_dir}")
     torch.set_num_threads(1)
@@ -124,8 +128,11 @@ def main(argv: list[str] | None = None) -> None:
             fit = games(exp, None, None, args.random_episodes, fitness_steps, seed=7)
             game = games(exp, None, None, 3, FULL_GAME, seed=8)
             baseline = (float(fit.mean()), float(game.mean()))
-        rows.append((exp.features.name, metrics, corr, full))
-    ram = next((m["last10_reward"] for n, m, _, _ in rows if n == "driving_force"), None)
+        overrides = yaml.safe_load((job / ".hydra" / "overrides.yaml").read_text())
+        extra = [o for o in overrides if o.startswith("task.")]
+        label = exp.features.name + (f" ({', '.join(extra)})" if extra else "")
+        rows.append((label, metrics, corr, full))
+    ram = next((m["last10_reward"] for n, m, _, _ in rows if n.startswith("driving_force")), None)
     print(f"random policy: fitness episodes {baseline[0]:.2f}, full games {baseline[1]:.2f}")
     head = [
         "features",
