@@ -112,7 +112,7 @@ class GymnasiumEnv:
         reuse_buffers: bool = False,
         final_obs: bool = True,
     ) -> None:
-        gym = require_gymnasium()
+        require_gymnasium()
         from gymnasium.vector import AsyncVectorEnv, AutoresetMode, SyncVectorEnv
 
         self.name = name or (env if isinstance(env, str) else getattr(env, "__name__", "env"))
@@ -158,7 +158,6 @@ class GymnasiumEnv:
         except BaseException:
             self.envs.close()
             raise
-        del gym
         self._buffers: list[Tensor] = []
         self._next_buffer = 0
         self._frame: Tensor | None = None
