@@ -145,8 +145,13 @@ def main(argv: list[str] | None = None) -> None:
     ]
     print("| " + " | ".join(head) + " |\n" + "|---" * len(head) + "|")
     for name, m, corr, full in rows:
+        gain = None if ram is None else ram - baseline[0]
         share = (
-            "" if ram is None else f"{(m['last10_reward'] - baseline[0]) / (ram - baseline[0]):.0%}"
+            ""
+            if gain is None
+            else "n/a (RAM not above random)"
+            if gain <= 0
+            else (f"{(m['last10_reward'] - baseline[0]) / gain:.0%}")
         )
         allc = " / ".join(
             f"{abs(m['correlation'][n]['corr']):.3f}" for n in DRIVING_FORCE_NAMES[:3]
