@@ -215,3 +215,17 @@ def test_errors_name_the_argument():
     env.reset()
     with pytest.raises(ArgumentError, match="action"):
         env.step(torch.zeros(2))
+
+
+def test_async_workers_give_the_sync_results():
+    sync, workers = make(n=2, seed=4), make(n=2, seed=4, vectorization="async")
+    try:
+        for env in (sync, workers):
+            env.reset()
+        for _ in range(9):  # across an autoreset
+            a = sync.step(torch.tensor([1.0, -1.0]))
+            b = workers.step(torch.tensor([1.0, -1.0]))
+            assert torch.equal(a[0], b[0]) and torch.equal(a[1], b[1])
+            assert torch.equal(sync.driving_force, workers.driving_force)
+    finally:
+        sync.close(), workers.close()
