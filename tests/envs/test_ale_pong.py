@@ -78,3 +78,22 @@ def test_params_are_checked():
     with pytest.raises(ArgumentError, match="vectorization"):
         AlePongParams(vectorization="threads")
     assert ALE_PONG.frame_shape(AlePongParams(image_size=40)) == (40, 40)
+
+
+def test_aimed_walk_returns_balls_and_needs_ale_pong():
+    """Aiming at every approach (no offset) returns balls: far fewer points lost than the
+    plain walk on the same seeds; AleAimedWalk refuses an env without ALE Pong's force."""
+    from torch_sfa.envs import Pong
+    from torch_sfa.envs.ale_aimed_walk import AleAimedWalk
+
+    def lost(aim_prob):
+        env = AlePong(4, seed=2, image_size=10)
+        plain = RandomWalk(rate=1.0, noise=0.0, retarget_prob=0.2, seed=1)
+        walk = AleAimedWalk(plain, aim_prob=aim_prob, aim_spread=0.0, seed=3)
+        data = collect(env, 300, walk)
+        env.close()
+        return float((data.rewards < 0).sum())
+
+    assert lost(1.0) < 0.5 * lost(0.0)
+    with pytest.raises(TypeError, match="ALE Pong"):
+        AleAimedWalk(RandomWalk())(None, Pong(2, 10))

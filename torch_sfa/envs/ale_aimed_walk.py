@@ -10,6 +10,8 @@ into the data; between them the paddle wanders as the random walk drives it
 
 from __future__ import annotations
 
+from typing import Any
+
 import torch
 from torch import Tensor
 
@@ -57,7 +59,7 @@ class AleAimedWalk:
         self.last_x = torch.full((num_envs,), float("inf"), device=device, dtype=dtype)
         self.was_approaching = torch.zeros(num_envs, device=device, dtype=torch.bool)
 
-    def __call__(self, obs: Tensor, env) -> Tensor:
+    def __call__(self, obs: Tensor, env: Any) -> Tensor:
         names = tuple(getattr(env, "driving_force_names", ()))
         if names != DRIVING_FORCE_NAMES:
             raise TypeError(f"AleAimedWalk: needs ALE Pong's driving force, got {names}")
