@@ -140,11 +140,11 @@ def make(params: AlePongParams, num_envs: int, **options: Any) -> Any:
 
 
 def AlePong(num_envs: int, params: AlePongParams | None = None, **kwargs: Any) -> Any:
-    """``num_envs`` ALE Pong envs; keywords are ``AlePongParams`` fields or env options."""
-    from .base import ENV_OPTIONS
+    """``num_envs`` ALE Pong envs; keywords are ``AlePongParams`` fields or env options
+    (``make_env("ale_pong", ...)``)."""
+    from .registry import make_env
 
-    options = {k: kwargs.pop(k) for k in ENV_OPTIONS if k in kwargs}
-    return make(ALE_PONG.make_params(params, **kwargs), num_envs, **options)
+    return make_env(ALE_PONG, num_envs, params, **kwargs)
 
 
 def _aimed_walk(walk: Any, **kwargs: Any) -> Any:

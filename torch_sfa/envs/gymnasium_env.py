@@ -152,6 +152,7 @@ class GymnasiumEnv:
         self.envs = vector([factory] * self.num_envs, autoreset_mode=AutoresetMode.SAME_STEP)
         try:
             self._setup_frames(self.envs.single_observation_space, grayscale, crop, resize)
+            self._luma = torch.tensor(LUMA, dtype=torch.float64, device=self.device)
             space = self.envs.single_action_space
             self.actions = actions if actions is not None else default_action_map(space, owner)
             self.actions.check(space, owner)
@@ -241,7 +242,7 @@ class GymnasiumEnv:
         x = x.mul_(self._scale)
         if self._channels and self.grayscale:
             if self._channels >= 3:
-                x = x[..., :3] @ torch.tensor(LUMA, dtype=work, device=x.device)
+                x = x[..., :3] @ self._luma.to(work)
             else:
                 x = x[..., 0]
         elif self._channels == 4:
@@ -263,10 +264,10 @@ class GymnasiumEnv:
         return self._force
 
     def _forces(self, info: Mapping[str, Any]) -> Tensor:
-        f = info.get("driving_force")
-        if f is None:
-            f = np.zeros((self.num_envs, len(self.driving_force_names)), np.float32)
-        f = torch.as_tensor(np.asarray(f, dtype=np.float32), device=self.device)
+        """The ``(B, F)`` driving force that ``gym_wrappers.DrivingForceInfo`` put in the
+        vector env's ``info`` (``(B, 0)`` without a driving-force function)."""
+        f = np.asarray(info["driving_force"], dtype=np.float32)
+        f = torch.as_tensor(f, device=self.device)
         if f.shape != (self.num_envs, len(self.driving_force_names)):
             why = f"must give {len(self.driving_force_names)} values ({self.driving_force_names})"
             raise ArgumentError(self.name, "driving_force", tuple(f.shape[1:]), why)
