@@ -11,6 +11,7 @@ from .layers import (
     JoinFields,
     Noise,
     NotFittedError,
+    OnlineSFA,
     PolynomialExpansion,
     QuadraticExpansion,
     Switchboard,
@@ -22,6 +23,7 @@ from .stacks import hsfa_stack, pca_ica_stack, pca_stack, sfa_stack
 
 __all__ = [
     "SFA",
+    "OnlineSFA",
     "PolynomialExpansion",
     "QuadraticExpansion",
     "Noise",

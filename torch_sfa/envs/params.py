@@ -24,6 +24,10 @@ class PongParams:
     ``wall_width`` line the top, bottom and right edges and are drawn, so they are the
     constant border pixels of the thesis. The whole field is the image.
 
+    ``camera_x``, ``camera_y`` and ``court_brightness`` change only the picture, not the
+    game (a drifting task changes them mid-run, see `torch_sfa.envs.drift`): the camera
+    moved by whole pixels, a grey open court.
+
     Speeds are per step and in percent of the field height (= units): the thesis's
     "Pong hard" has ``paddle_speed = 5``, "Pong easy" ``15``. The ball moves
     ``ball_speed = 10`` units per step, between the two: a rally (paddle to the right
@@ -44,6 +48,9 @@ class PongParams:
     max_bounces: int = 10
     max_angle_deg: float = 70.0
     ball_strips: int = 4  # strips per pixel row the ball is drawn with (raster.disc_patch)
+    camera_x: int = 0  # the picture moved right by this many pixels (left: negative)
+    camera_y: int = 0  # ... and down; pixels the field no longer covers are 0
+    court_brightness: float = 0.0  # grey level of the open court (the shapes stay 1)
 
     field_size = 100.0
 
@@ -61,6 +68,19 @@ class PongParams:
         if self.max_angle_deg >= 90:
             raise ArgumentError(own, "max_angle_deg", self.max_angle_deg, "must be < 90")
         check_int(own, "ball_strips", self.ball_strips, 1)
+        for name in ("camera_x", "camera_y"):
+            shift = getattr(self, name)
+            if (
+                isinstance(shift, bool)
+                or not isinstance(shift, int)
+                or abs(shift) >= self.image_size
+            ):
+                why = f"must be an int with |shift| < image_size ({self.image_size})"
+                raise ArgumentError(own, name, shift, why)
+        check_number(own, "court_brightness", self.court_brightness)
+        if not 0 <= self.court_brightness < 1:
+            why = "must be in [0, 1)"
+            raise ArgumentError(own, "court_brightness", self.court_brightness, why)
         room = self.field_size - 2 * self.wall_width
         if self.paddle_length > room:
             why = f"does not fit the field between the walls ({room:g} units)"

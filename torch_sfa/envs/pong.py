@@ -192,7 +192,23 @@ def render(state: PongState, params: PongParams, out: Tensor | None = None) -> T
     # ball
     r = p.ball_radius * s
     values, index = disc_patch(state.ball_x * s, state.ball_y * s, r, n, n, p.ball_strips)
-    return paste_add(frames, values, index)
+    frames = paste_add(frames, values, index)
+    if p.court_brightness:  # open court b, shapes and walls 1: v -> b + (1 - b) v
+        frames.mul_(1.0 - p.court_brightness).add_(p.court_brightness)
+    if p.camera_x or p.camera_y:
+        frames = move_camera(frames, p.camera_y, p.camera_x)
+    return frames
+
+
+def move_camera(frames: Tensor, dy: int, dx: int) -> Tensor:
+    """``frames`` (B, N, N) with the picture moved down ``dy`` and right ``dx`` whole pixels
+    (negative: up / left), in place; the uncovered pixels become 0."""
+    n = frames.shape[-1]
+    moved = torch.zeros_like(frames)
+    moved[:, max(dy, 0) : n + min(dy, 0), max(dx, 0) : n + min(dx, 0)] = frames[
+        :, max(-dy, 0) : n - max(dy, 0), max(-dx, 0) : n - max(dx, 0)
+    ]
+    return frames.copy_(moved)
 
 
 def frame_shape(params: PongParams) -> tuple[int, int]:

@@ -7,6 +7,7 @@ from .field_sfa import FieldSFA
 from .fields import JoinFields, Switchboard
 from .ica import FastICA
 from .noise import Noise
+from .online_sfa import OnlineSFA
 from .sfa import SFA
 from .timeframes import TimeFrames
 from .whitening import PCA, Whitening
@@ -16,6 +17,7 @@ __all__ = [
     "NotFittedError",
     "is_fittable",
     "SFA",
+    "OnlineSFA",
     "PolynomialExpansion",
     "QuadraticExpansion",
     "Noise",

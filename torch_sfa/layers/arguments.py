@@ -72,3 +72,10 @@ def check_seed(owner: str, name: str, value: Any) -> int | None:
     if value is not None and not _is_int(value):
         raise ArgumentError(owner, name, value, "must be an int or None")
     return None if value is None else int(value)
+
+
+def check_half_life(owner: str, name: str, value: Any) -> float:
+    """A forgetting half-life in frames: a real > 0, or inf (never forget)."""
+    if not _is_real(value) or math.isnan(value) or value <= 0:
+        raise ArgumentError(owner, name, value, "must be a number > 0 (inf: never forget)")
+    return float(value)

@@ -1,0 +1,225 @@
+"""OnlineSFA and the stack-level `update`: against batch SFA and a direct float64 solve of
+the exponentially weighted moments; alignment, state, errors."""
+
+from __future__ import annotations
+
+import io
+import math
+
+import pytest
+import torch
+
+import torch_sfa as ts
+from torch_sfa.errors import ArgumentError
+from torch_sfa.online import online_layers, online_sfa_stack, update
+
+
+def _signals(n: int = 4, t: int = 600, d: int = 6, seed: int = 0) -> torch.Tensor:
+    g = torch.Generator().manual_seed(seed)
+    slow = torch.randn(n, t, d, generator=g, dtype=torch.float64).cumsum(1) * 0.1
+    return slow + torch.randn(n, t, d, generator=g, dtype=torch.float64)
+
+
+def _weighted_reference(x: torch.Tensor, half_life: float, k: int) -> tuple[torch.Tensor, ...]:
+    """The weighted SFA solved directly: every frame weighted by 0.5^(age / half_life),
+    age in frames (N frames per time step), Cholesky whitening, eigh."""
+    n, t, _ = x.shape
+    age = torch.arange(t - 1, -1, -1, dtype=torch.float64) * n
+    w = 0.5 ** (age / half_life)
+    mean = torch.einsum("ntd,t->d", x, w) / (n * w.sum())
+    xc = x - mean
+    cov = torch.einsum("ntd,nte,t->de", xc, xc, w) / (n * w.sum())
+    dx, wd = x.diff(dim=1), w[1:]
+    dcov = torch.einsum("ntd,nte,t->de", dx, dx, wd) / (n * wd.sum())
+    inv = torch.linalg.inv(torch.linalg.cholesky(cov))
+    vals, vecs = torch.linalg.eigh(inv @ dcov @ inv.T)
+    return mean, inv.T @ vecs[:, :k], vals[:k]
+
+
+def _stationary(n: int, t: int, d: int, seed: int = 0) -> torch.Tensor:
+    """Mixed sines of slow and fast frequencies with random phases, plus noise."""
+    g = torch.Generator().manual_seed(seed)
+    freq = torch.linspace(0.01, 1.0, d, dtype=torch.float64)
+    phase = torch.rand(n, 1, d, generator=g, dtype=torch.float64) * 2 * math.pi
+    steps = torch.arange(t, dtype=torch.float64)[None, :, None]
+    mix = torch.randn(d, d, generator=torch.Generator().manual_seed(99), dtype=torch.float64)
+    noise = 0.1 * torch.randn(n, t, d, generator=g, dtype=torch.float64)
+    return torch.sin(steps * freq + phase) @ mix + noise
+
+
+def _abs_corr(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    a = a.reshape(-1, a.shape[-1])
+    b = b.reshape(-1, b.shape[-1])
+    a, b = a - a.mean(0), b - b.mean(0)
+    return ((a * b).sum(0) / (a.norm(dim=0) * b.norm(dim=0))).abs()
+
+
+def test_updates_without_forgetting_are_batch_sfa():
+    x = _signals()
+    ref = ts.SFA(3).fit(x)
+    online = ts.OnlineSFA(3, solve_every=10**9, align="none")
+    for a in range(0, x.shape[1], 37):  # chunks that continue each other in time
+        online.update(x[:, a : a + 37])
+    online.solve()
+    torch.testing.assert_close(online.projection, ref.projection, rtol=0, atol=1e-12)
+    torch.testing.assert_close(online.delta, ref.delta, rtol=0, atol=1e-12)
+    torch.testing.assert_close(online.mean, ref.mean, rtol=0, atol=1e-12)
+
+
+def test_forgetting_matches_the_weighted_direct_solve():
+    x = _signals()
+    half_life = 300.0
+    online = ts.OnlineSFA(3, half_life=half_life, solve_every=10**9, align="none")
+    for a in range(0, x.shape[1], 50):
+        online.update(x[:, a : a + 50])
+    online.solve()
+    mean, projection, delta = _weighted_reference(x, half_life, 3)
+    torch.testing.assert_close(online.delta, delta, rtol=1e-9, atol=1e-12)
+    y, y_ref = (x - online.mean) @ online.projection, (x - mean) @ projection
+    assert bool((_abs_corr(y, y_ref) > 1 - 1e-10).all())
+
+
+def test_chunking_does_not_change_the_statistics():
+    x = _signals()
+    one = ts.OnlineSFA(2, half_life=500.0, solve_every=10**9, align="none").update(x).solve()
+    many = ts.OnlineSFA(2, half_life=500.0, solve_every=10**9, align="none")
+    for a in range(0, x.shape[1], 7):
+        many.update(x[:, a : a + 7])
+    many.solve()
+    torch.testing.assert_close(many.projection, one.projection, rtol=0, atol=1e-10)
+
+
+def test_episode_starts_drop_differences_across_chunks():
+    x = _signals(t=200)
+    starts = torch.zeros(x.shape[:2], dtype=torch.bool)
+    starts[:, 100] = True  # the first step of the second chunk starts new episodes
+    ref = ts.SFA(2).fit(x, starts)
+    online = ts.OnlineSFA(2, solve_every=10**9, align="none")
+    online.update(x[:, :100], starts[:, :100]).update(x[:, 100:], starts[:, 100:]).solve()
+    torch.testing.assert_close(online.projection, ref.projection, rtol=0, atol=1e-12)
+
+
+def test_solves_every_solve_every_frames():
+    x = _signals()  # 4 sequences: 4 frames per time step
+    online = ts.OnlineSFA(2, solve_every=400)
+    online.update(x[:, :99])
+    assert not online.is_fitted  # 396 frames: not due yet
+    online.update(x[:, 99:100])
+    assert online.is_fitted and online.solves == 1
+
+
+def test_alignment_keeps_feature_identity_under_small_changes():
+    x = _signals(t=2000)
+    fresh = _signals(t=400, seed=1)
+    online = ts.OnlineSFA(4, half_life=4000.0, solve_every=10**9).fit(x[:, :1000])
+    before = online(fresh)
+    online.update(x[:, 1000:1100]).solve()  # a little more data of the same process
+    after = online(fresh)
+    # the same features, in the same order and with the same sign, changed only a little
+    same = (before * after).mean((0, 1)) / (before.std((0, 1)) * after.std((0, 1)))
+    assert bool((same > 0.98).all()), same
+
+
+def test_sign_alignment_keeps_the_slowest_first_order():
+    x = _signals(t=2000)
+    online = ts.OnlineSFA(3, half_life=4000.0, solve_every=10**9, align="sign").fit(x[:, :1000])
+    previous = online.projection.clone()
+    online.update(x[:, 1000:]).solve()
+    assert bool((online.delta[1:] >= online.delta[:-1]).all())
+    _, cov = online._stats.moments.mean_cov()
+    assert bool(((online.projection.T @ cov @ previous).diagonal() > 0).all())
+
+
+def test_fit_keeps_statistics_counted_as_the_window():
+    x = _signals(t=2000)
+    online = ts.OnlineSFA(2, half_life=1000.0).fit(x)  # 8000 frames, window ~1443
+    assert online._stats.moments.n == pytest.approx(online.window)
+    assert online.window == pytest.approx(1 / (1 - 0.5 ** (1 / 1000.0)))
+    batch = ts.SFA(2).fit(x)
+    torch.testing.assert_close(online.projection, batch.projection)
+
+
+def test_state_dict_resumes_online_learning_exactly():
+    x = _signals(t=800)
+    a = ts.OnlineSFA(2, half_life=600.0, solve_every=10**9).fit(x[:, :400])
+    a.update(x[:, 400:600])
+    buf = io.BytesIO()
+    torch.save(a.state_dict(), buf)
+    b = ts.OnlineSFA(2, half_life=600.0, solve_every=10**9)
+    b.load_state_dict(torch.load(io.BytesIO(buf.getvalue()), weights_only=True))
+    a.update(x[:, 600:]).solve()
+    b.update(x[:, 600:]).solve()
+    torch.testing.assert_close(b.projection, a.projection, rtol=0, atol=0)
+
+
+def test_inference_mode_update_then_autograd_forward():
+    x = _signals().float()
+    with torch.inference_mode():
+        online = ts.OnlineSFA(2, solve_every=100).update(x)
+    inp = x[0].clone().requires_grad_(True)
+    online(inp).sum().backward()
+    assert inp.grad is not None
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"half_life": 0}, "half_life"),
+        ({"half_life": float("nan")}, "half_life"),
+        ({"half_life": True}, "half_life"),
+        ({"solve_every": 0}, "solve_every"),
+        ({"solve_every": 2.5}, "solve_every"),
+        ({"align": "flip"}, "align"),
+    ],
+)
+def test_bad_arguments_name_the_argument(kwargs, name):
+    with pytest.raises(ArgumentError) as err:
+        ts.OnlineSFA(2, **kwargs)
+    assert err.value.name == name and err.value.owner == "OnlineSFA"
+
+
+def test_update_errors():
+    online = ts.OnlineSFA(2)
+    with pytest.raises(ValueError, match="nothing to solve"):
+        online.solve()
+    online.update(_signals())
+    with pytest.raises(ValueError, match="width changed"):
+        online.update(_signals(d=5))
+    with pytest.raises(ValueError, match="episode"):
+        online.update(_signals(), torch.zeros(3, 3, dtype=torch.bool))
+
+
+# -- the stack ---------------------------------------------------------------------------
+def test_online_stack_fits_like_the_thesis_stack():
+    x = _signals(n=8, t=400, d=10).float()
+    batch = ts.fit(ts.sfa_stack(layers=2, out_features=4, seed=0), x)
+    online = ts.fit(online_sfa_stack(layers=2, out_features=4, seed=0), x)
+    torch.testing.assert_close(online(x), batch(x), rtol=0, atol=1e-5)
+    assert len(online_layers(online)) == 2
+
+
+def test_stack_update_at_stationarity_keeps_the_features():
+    x = _stationary(n=8, t=3000, d=10).float()
+    fresh = _stationary(n=8, t=300, d=10, seed=5).float()
+    stack = ts.fit(
+        online_sfa_stack(layers=2, out_features=4, seed=0, half_life=8000.0), x[:, :1500]
+    )
+    before = stack(fresh)
+    for a in range(1500, 3000, 100):
+        update(stack, x[:, a : a + 100])
+    after = stack(fresh)
+    assert all(m.solves > 1 for m in online_layers(stack))
+    assert bool((_abs_corr(before, after) > 0.95).all())
+    assert not stack.training
+
+
+def test_stack_update_errors():
+    with pytest.raises(TypeError, match="no OnlineSFA"):
+        update(ts.sfa_stack(layers=1), torch.zeros(2, 5, 3))
+    stack = torch.nn.Sequential(ts.SFA(2), ts.OnlineSFA(2))
+    with pytest.raises(ValueError, match="SFA is not fitted"):
+        update(stack, _signals())
+    with pytest.raises(ArgumentError) as err:
+        online_sfa_stack(half_life=-1.0)
+    assert err.value.owner == "online_sfa_stack" and err.value.name == "half_life"
+    assert math.isinf(online_sfa_stack()[1].half_life)

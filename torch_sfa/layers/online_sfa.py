@@ -1,0 +1,275 @@
+"""Online SFA: linear SFA whose statistics keep learning, with exponential forgetting, and
+whose solutions stay aligned with the previous ones, so a policy on top keeps its inputs."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import torch
+from torch import Tensor
+
+from .arguments import check_choice, check_half_life, check_int
+from .base import fitting_mode
+from .data import as_sequences, check_data, check_starts
+from .linalg import Moments, add_gram, symmetric
+from .sfa import _BLOCK_ELEMENTS, SFA, SFAStats
+
+#: how a new solution is matched to the previous one (see `OnlineSFA`)
+ALIGNMENTS = ("procrustes", "sign", "none")
+
+
+class OnlineSFA(SFA):
+    """Linear SFA that keeps learning: ``update(chunk, episode_starts)`` adds a chunk with
+    exponential forgetting and re-solves every ``solve_every`` frames.
+
+    The statistics are SFA's exact sufficient statistics (float64 count, sum and scatter of
+    the samples, second moment of the forward differences), with every frame weighted by
+    ``0.5 ** (age / half_life)``: age counts frames, and the ``N`` sequences of an ``(N, T, D)``
+    chunk step together, so one time step of a chunk ages the statistics by ``N`` frames.
+    The window thus holds about ``half_life / ln 2`` frames whatever the batch size. A solve
+    is SFA's solve of those weighted moments (the same whitening, rank rule and
+    ``out_features``/``clip``), so with ``half_life=inf`` it is batch SFA on all frames seen.
+
+    ``fit``/``partial_fit``/``finalize`` (and `torch_sfa.fit`) are batch SFA without
+    forgetting (chunks of a dataset need not be in time order); ``finalize`` keeps the
+    statistics, counted as the most recent ``half_life / ln 2`` frames at most, so that
+    ``update`` continues from the fitted solution. Chunks passed to ``update`` continue the
+    previous one in time, sequence by sequence: the difference from the last frame of the
+    previous chunk to the first of this one is used, unless ``episode_starts[..., 0]`` is
+    True or the number of sequences changed.
+
+    Feature identity across solves (``align``): ``"procrustes"`` (default) rotates the new
+    K outputs by the orthogonal matrix that best maps them onto the previous outputs on the
+    current statistics (orthogonal Procrustes on the cross-covariance), so the outputs stay
+    white and span the new slow subspace but change only as much as the data did; ``delta``
+    is then each output's mean squared difference, in the previous order rather than sorted.
+    ``"sign"`` keeps SFA's slowest-first order and flips each output whose correlation with
+    the previous output of the same index is negative; ``"none"`` uses SFA's sign rule.
+
+    Memory: two (D, D) float64 matrices, and per update one ``matmul_dtype`` copy of a time
+    block of the chunk (blocks of about 8M elements, as in `SFA`). Cost per frame: two
+    rank-one halves of a (D, D) product; a solve is SFA's solve (an eigendecomposition of
+    (D, D)). State: the fitted buffers, plus the statistics as the module's extra state, so
+    ``state_dict`` round trips resume online learning exactly.
+    """
+
+    def __init__(
+        self,
+        out_features: int | None = None,
+        *,
+        half_life: float = math.inf,
+        solve_every: int = 10_000,
+        align: str = "procrustes",
+        clip: bool = False,
+        rank_tol: float = 1e-10,
+        matmul_dtype: torch.dtype = torch.float64,
+    ) -> None:
+        super().__init__(out_features, clip=clip, rank_tol=rank_tol, matmul_dtype=matmul_dtype)
+        name = type(self).__name__
+        self.half_life = check_half_life(name, "half_life", half_life)
+        self.solve_every = check_int(name, "solve_every", solve_every)
+        self.align = check_choice(name, "align", align, ALIGNMENTS)
+        self._tail: Tensor | None = None  # (N, D) last input frame of each sequence
+        self._since_solve = 0  # frames added since the last solve
+        self.solves = 0  # solves since construction or reset (fit counts one)
+
+    @property
+    def window(self) -> float:
+        """The statistics' total weight at stationarity, in frames: 1 / (1 - 0.5^(1/h))."""
+        return (
+            math.inf
+            if math.isinf(self.half_life)
+            else 1 / -math.expm1(-math.log(2) / self.half_life)
+        )
+
+    def reset(self) -> OnlineSFA:
+        super().reset()
+        self._tail, self._since_solve, self.solves = None, 0, 0
+        return self
+
+    # -- batch fit: SFA's, keeping the statistics for update ---------------------------
+    def finalize(self) -> OnlineSFA:
+        stats = self._stats
+        super().finalize()  # solves and frees self._stats
+        self._stats = stats
+        excess = stats.moments.n / self.window
+        if excess > 1:  # count the fitted data as the most recent `window` frames
+            self._scale(1 / excess)
+        self._tail, self._since_solve, self.solves = None, 0, 1
+        return self
+
+    stop_training = finalize
+
+    # -- online updates --------------------------------------------------------------
+    def update(self, chunk: Tensor, episode_starts: Tensor | None = None) -> OnlineSFA:
+        """Add a chunk (..., T, D) that continues the previous one in time, forgetting the
+        older frames, and re-solve (with alignment) once ``solve_every`` frames have come
+        in since the last solve. Works before any fit: forward is available after the
+        first solve."""
+        name = type(self).__name__
+        x = check_data(name, chunk, min_time=1)
+        starts = check_starts(name, episode_starts, x)
+        if self._stats is not None and self._stats.width != x.shape[-1]:
+            raise ValueError(
+                f"{name}: chunk width changed: expected {self._stats.width} features "
+                f"(dim -1) as in earlier chunks, got {x.shape[-1]}"
+            )
+        with fitting_mode():
+            x3, s3 = as_sequences(x, starts)
+            n, t, d = x3.shape
+            if self._tail is not None and self._tail.shape != (n, d):
+                self._tail = None  # other sequences: no difference across the boundary
+            if self._stats is None:
+                self._stats = self._start_stats(x3)
+            step = max(1, _BLOCK_ELEMENTS // max(1, n * d))
+            for a in range(0, t, step):
+                self._add_block(x3[:, a : a + step], None if s3 is None else s3[:, a : a + step])
+            self._since_solve += n * t
+            if self._since_solve >= self.solve_every:
+                self.solve()
+        return self
+
+    def solve(self) -> OnlineSFA:
+        """Solve from the current statistics now, aligned with the previous solution."""
+        name = type(self).__name__
+        if self._stats is None:
+            raise ValueError(f"{name}: nothing to solve: no data was given to update or fit")
+        with fitting_mode():
+            previous = (self.mean, self.projection) if self.is_fitted else None
+            self._recentre()
+            self._solve()
+            if previous is not None:
+                self._align_to(*previous)
+        self._since_solve = 0
+        self.solves += 1
+        return self
+
+    def _add_block(self, x: Tensor, starts: Tensor | None) -> None:
+        """Forget by the block's age, then add its frames (weights by age within it) and
+        its differences, the first one from the previous block's last frame."""
+        st = self._stats
+        mom = st.moments
+        n, t, d = x.shape
+        xs = mom.shifted(x.reshape(n * t, d)).view(n, t, d)
+        keep = None if starts is None else ~starts
+        if self._tail is not None:
+            prev = mom.shifted(self._tail)[:, None]
+            dx = torch.cat([prev, xs], 1).diff(dim=1)
+        else:
+            dx = xs.diff(dim=1)
+            keep = None if keep is None else keep[:, 1:]
+        first = t - dx.shape[1]  # the step index of dx[:, 0]
+        self._tail = x[:, -1].clone()
+        rate = 0.5 ** (n / self.half_life)  # per time step
+        if rate < 1:
+            self._scale(rate**t)
+            age = torch.arange(t - 1, -1, -1, device=x.device, dtype=torch.float64)
+            w = rate**age  # (T,) weight of step t after this block
+        else:
+            w = None
+        self._add_rows(mom, xs, w)
+        dxw = dx if w is None else dx * w[first:].sqrt().to(dx.dtype)[None, :, None]
+        if keep is not None:
+            dxw = dxw[keep]
+            st.nd += float(keep.sum()) if w is None else float((keep * w[first:]).sum())
+        else:
+            dxw = dxw.reshape(-1, d)
+            st.nd += dxw.shape[0] if w is None else n * float(w[first:].sum())
+        if dxw.shape[0]:
+            add_gram(st.dscatter, dxw)
+
+    @staticmethod
+    def _add_rows(mom: Any, xs: Tensor, w: Tensor | None) -> None:
+        n, t, d = xs.shape
+        if w is None:
+            mom.add(xs.reshape(-1, d))
+            return
+        mom.n += n * float(w.sum())
+        mom.sum += torch.einsum("ntd,t->d", xs, w.to(xs.dtype)).to(torch.float64)
+        add_gram(mom.scatter, (xs * w.sqrt().to(xs.dtype)[None, :, None]).reshape(-1, d))
+
+    def _scale(self, factor: float) -> None:
+        """Multiply every accumulated weight by factor (forgetting)."""
+        st = self._stats
+        mom = st.moments
+        mom.n *= factor
+        mom.sum *= factor
+        mom.scatter *= factor
+        st.dscatter *= factor
+        st.nd *= factor
+
+    def _recentre(self) -> None:
+        """Move the shift to the current mean (exact), so a drifting mean never makes the
+        shifted sums large against the covariance."""
+        mom = self._stats.moments
+        if mom.n <= 0:
+            return
+        m = mom.sum / mom.n
+        mom.scatter = symmetric(mom.scatter).sub_(torch.outer(m, m).mul_(mom.n))
+        mom.shift = mom.shift + m
+        mom.sum = torch.zeros_like(mom.sum)
+
+    def _align_to(self, old_mean: Tensor, old_projection: Tensor) -> None:
+        """Match the new solution to the previous one (see ``align``)."""
+        new = self.projection
+        if self.align == "none" or old_projection.shape != new.shape:
+            return
+        _, cov = self._stats.moments.mean_cov()
+        cross = new.T @ cov @ old_projection  # (K, K): covariance of new and old outputs
+        if self.align == "sign":
+            sign = torch.sign(cross.diagonal())
+            sign[sign == 0] = 1
+            self.projection = new * sign
+            return
+        u, _, vh = torch.linalg.svd(cross)
+        aligned = new @ (u @ vh)
+        dcov = symmetric(self._stats.dscatter) / self._stats.nd
+        self.projection = aligned
+        self.delta = ((dcov @ aligned) * aligned).sum(0).clamp_min(0)
+
+    # -- state: the statistics travel as extra state ------------------------------------
+    def get_extra_state(self) -> dict[str, Any]:
+        st: SFAStats | None = self._stats
+        state: dict[str, Any] = {"since_solve": self._since_solve, "solves": self.solves}
+        if st is not None:
+            mom = st.moments
+            state.update(
+                width=st.width,
+                shift=mom.shift,
+                sum=mom.sum,
+                scatter=mom.scatter,
+                n=float(mom.n),
+                dscatter=st.dscatter,
+                nd=float(st.nd),
+            )
+        if self._tail is not None:
+            state["tail"] = self._tail
+        return state
+
+    def set_extra_state(self, state: dict[str, Any]) -> None:
+        self._since_solve = int(state.get("since_solve", 0))
+        self.solves = int(state.get("solves", 0))
+        self._tail = state.get("tail")
+        if "scatter" not in state:
+            self._stats = None
+            return
+        mom = Moments(
+            state["shift"].clone(),
+            state["sum"].clone(),
+            state["scatter"].clone(),
+            self.matmul_dtype,
+            float(state["n"]),
+        )
+        self._stats = SFAStats(
+            int(state["width"]), mom, state["dscatter"].clone(), float(state["nd"])
+        )
+
+    def extra_repr(self) -> str:
+        return (
+            f"half_life={self.half_life:g}, solve_every={self.solve_every}, align={self.align!r}, "
+            + super().extra_repr()
+        )
+
+
+__all__ = ["OnlineSFA", "ALIGNMENTS"]

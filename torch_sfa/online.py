@@ -1,0 +1,111 @@
+"""Online learning of a whole stack: `update` feeds one chunk bottom-up through a stack whose
+`OnlineSFA` layers keep learning; `online_sfa_stack` is the thesis stack built from them.
+
+How a stack stays consistent while every layer adapts: `update` runs the chunk through the
+stack once, in order; each `OnlineSFA` first adds the chunk as its *current* lower layers
+produce it, then (its own solve done, if one was due) passes its output up. So the
+statistics of layer i hold its input as produced by the lower layers of the time, a mix
+of their past solutions. Two things bound that mix: alignment (a lower layer's new
+solution is rotated onto its previous one, so its outputs change only as much as the data
+did, not by a reordering or a sign flip) and forgetting (after a few half-lives the frames
+made by an older lower solution weigh nothing). A layer that has not solved yet stops the
+pass: the layers above it wait for its first outputs.
+"""
+
+from __future__ import annotations
+
+import math
+
+from torch import Tensor, nn
+
+from .fitting import TRAIN_DURING_FIT, _apply, leaves
+from .layers import Noise, OnlineSFA, PolynomialExpansion
+from .layers.arguments import check_half_life, check_int, check_nonnegative, check_seed
+from .layers.base import fitting_mode, is_fittable
+from .layers.data import check_starts
+from .layers.noise import Relative, relative_mode
+from .stacks import INPUT_NOISE_RELATIVE, INPUT_NOISE_STD, NOISE_RELATIVE, NOISE_STD
+
+__all__ = ["update", "online_layers", "online_sfa_stack"]
+
+
+def online_layers(module: nn.Module) -> list[OnlineSFA]:
+    """The `OnlineSFA` layers of a (nested) nn.Sequential, bottom-up."""
+    return [m for m in leaves(module) if isinstance(m, OnlineSFA)]
+
+
+def update(module: nn.Module, chunk: Tensor, episode_starts: Tensor | None = None) -> nn.Module:
+    """One online step of a stack: ``chunk`` (..., T, D), continuing the previous chunk in
+    time sequence by sequence, goes up the stack once; every `OnlineSFA` updates from its
+    input (and re-solves when due), other layers run as in `torch_sfa.fit` (Noise and
+    dropout in training mode, the rest in eval mode). A fittable layer that cannot learn
+    online (e.g. SFA) must be fitted already and stays as it is.
+
+    Returns the module in eval mode. Raises TypeError for a module with no `OnlineSFA`.
+    """
+    layers = leaves(module)
+    if not any(isinstance(m, OnlineSFA) for m in layers):
+        raise TypeError(
+            f"update: {type(module).__name__} holds no OnlineSFA layer; nothing learns online"
+        )
+    starts = check_starts("update", episode_starts, chunk)
+    module.train()
+    for m in layers:
+        if not isinstance(m, (OnlineSFA, *TRAIN_DURING_FIT)):
+            m.eval()
+    try:
+        with fitting_mode():
+            x = chunk
+            for m in layers:
+                if isinstance(m, OnlineSFA):
+                    m.update(x, starts)
+                    if not m.is_fitted:
+                        break  # the layers above wait for its first solve
+                    m.eval()
+                elif is_fittable(m) and not getattr(m, "is_fitted", True):
+                    raise ValueError(
+                        f"update: {type(m).__name__} is not fitted and cannot learn online; "
+                        "fit the stack first (torch_sfa.fit) or use OnlineSFA"
+                    )
+                x, starts = _apply(m, x, starts)
+    finally:
+        module.eval()
+    return module
+
+
+def online_sfa_stack(
+    layers: int = 5,
+    out_features: int = 32,
+    noise_std: float = NOISE_STD,
+    degree: int = 2,
+    noise_relative: Relative | bool = NOISE_RELATIVE,
+    seed: int | None = None,
+    input_noise_std: float = INPUT_NOISE_STD,
+    input_noise_relative: Relative | bool = INPUT_NOISE_RELATIVE,
+    half_life: float = math.inf,
+    solve_every: int = 10_000,
+) -> nn.Sequential:
+    """`torch_sfa.sfa_stack` with `OnlineSFA` layers (``half_life``, ``solve_every``,
+    Procrustes alignment): the same layers and the same batch fit, then `update`."""
+    owner = "online_sfa_stack"
+    layers = check_int(owner, "layers", layers)
+    out_features = check_int(owner, "out_features", out_features)
+    noise_std = check_nonnegative(owner, "noise_std", noise_std)
+    degree = check_int(owner, "degree", degree)
+    noise_relative = relative_mode(owner, "noise_relative", noise_relative)
+    seed = check_seed(owner, "seed", seed)
+    input_noise_std = check_nonnegative(owner, "input_noise_std", input_noise_std)
+    input_noise_relative = relative_mode(owner, "input_noise_relative", input_noise_relative)
+    half_life = check_half_life(owner, "half_life", half_life)
+    solve_every = check_int(owner, "solve_every", solve_every)
+
+    def sfa() -> OnlineSFA:
+        return OnlineSFA(out_features, clip=True, half_life=half_life, solve_every=solve_every)
+
+    def noise(i: int, std: float, relative: Relative) -> Noise:
+        return Noise(std, relative=relative, seed=None if seed is None else seed + i)
+
+    mods: list[nn.Module] = [noise(0, input_noise_std, input_noise_relative), sfa()]
+    for i in range(1, layers):
+        mods += [noise(i, noise_std, noise_relative), PolynomialExpansion(degree), sfa()]
+    return nn.Sequential(*mods)
