@@ -50,6 +50,14 @@ rl:
   checkpoint_every: 5      # generations between checkpoints (also at the end, on Ctrl-C and SIGTERM)
   stop_after_episodes: null  # simulate an interruption: checkpoint and stop after this many
 
+# Online features (issue 16): before each RL generation, `frames` frames of the SFA-phase walk
+# in the world the agent faces now (after a task.drift too).  The policy features are measured
+# on them (TensorBoard online/corr/*, metrics.json online_corr), then the stack's OnlineSFA
+# layers learn from them (features=sfa_online); a frozen stack is only measured.
+online:
+  frames: 0                # walk frames per generation; 0 = off
+  envs: 64                 # environments of that walk
+
 logging:
   frames: 16               # environment frames written to TensorBoard as images
   progress: true           # tqdm progress bars on the terminal

@@ -207,10 +207,12 @@ def test_a_custom_task_of_the_registry_gets_a_schema_from_its_params():
     import dataclasses
 
     names = [f.name for f in dataclasses.fields(schema)]
-    assert names[:3] == ["name", "time_frame", "walk"]
-    assert set(names[3:]) == {f.name for f in dataclasses.fields(PongParams)}
+    assert names[:4] == ["name", "time_frame", "walk", "drift"]
+    assert set(names[4:]) == {f.name for f in dataclasses.fields(PongParams)}
     cfg = OmegaConf.structured(schema)
     assert cfg.image_size is None and cfg.name == "pong"
+    drift = [f.name for f in dataclasses.fields(type(OmegaConf.to_object(cfg.drift)))]
+    assert drift == ["at_episode", *(f.name for f in dataclasses.fields(PongParams))]
 
 
 def test_cartpole_size_checked():

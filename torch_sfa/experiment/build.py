@@ -31,7 +31,7 @@ from torch import Tensor, nn
 from torch_sfa.errors import ArgumentError, ConfigError
 from torch_sfa.experiment import jobenv
 from torch_sfa.experiment.schema import TASK_KEYS, WALK_EXCLUDED, Config, FeaturesConfig
-from torch_sfa.experiment.spec import Experiment, Features, OptimizerFactory, Task, Walk
+from torch_sfa.experiment.spec import Drift, Experiment, Features, OptimizerFactory, Task, Walk
 from torch_sfa.seeding import derive_seed
 
 
@@ -145,7 +145,36 @@ def build_task(node: DictConfig) -> Task:
             aimer(RandomWalk(), **aimed)
     except ArgumentError as err:
         raise ConfigError(f"task.walk.{err.name}", err.value, err.why) from err
-    return Task(name, params, bool(node.time_frame), walk)
+    drift = build_drift(name, params, node.get("drift"))
+    return Task(name, params, bool(node.time_frame), walk, drift)
+
+
+def build_drift(name: str, params: Any, node: DictConfig | None) -> Drift | None:
+    """``task.drift``: None when ``at_episode`` is null; the changed params otherwise (built,
+    so the params constructor checks them). Only tasks simulated in torch (a `Dynamics`)
+    can change their params mid-run."""
+    from torch_sfa.envs.dynamics import Dynamics
+    from torch_sfa.envs.registry import TASKS
+
+    spec = {} if node is None else {k: v for k, v in _plain(node).items() if v is not None}
+    at = spec.pop("at_episode", None)
+    if at is None:
+        if spec:
+            first = next(iter(spec))
+            raise ConfigError(f"task.drift.{first}", spec[first], "needs task.drift.at_episode")
+        return None
+    if isinstance(at, bool) or not isinstance(at, int) or at < 0:
+        raise ConfigError("task.drift.at_episode", at, "must be null or an integer >= 0")
+    if not spec:
+        raise ConfigError("task.drift.at_episode", at, "needs at least one changed task field")
+    if not isinstance(TASKS[name], Dynamics):
+        why = "must be a task simulated in torch (pong, pong_hard, cartpole) to drift"
+        raise ConfigError("task.name", name, why)
+    try:
+        after = dataclasses.replace(params, **spec)
+    except ArgumentError as err:
+        raise ConfigError(f"task.drift.{err.name}", err.value, err.why) from err
+    return Drift(at, after)
 
 
 def _instantiate_error(key: str, err: Exception) -> ConfigError:
@@ -286,6 +315,7 @@ def build(cfg: DictConfig) -> Experiment:
             f"gives fewer than 2 frames per environment (collect.envs={collect.envs})",
         )
     rl = _to_object(cfg.rl, "rl")
+    online = _to_object(cfg.online, "online")
     logging_cfg = _to_object(cfg.logging, "logging")
     task = build_task(cfg.task)
     features = build_features(cfg.features, seed, task.frame_shape)
@@ -324,4 +354,5 @@ def build(cfg: DictConfig) -> Experiment:
         outputs_root=jobenv.outputs_root(cfg.paths.outputs),
         config=config,
         hparams=_hparams(cfg, task, features, optimizer_name),
+        online=online,
     )

@@ -12,6 +12,11 @@ generations: a generation's time goes mostly to per-step overhead, not to the ba
 A generation's environment seed and feature noise are derived from ``seed`` and the
 generation number, so a run continued from a checkpoint draws exactly what an
 uninterrupted one draws.
+
+A drifting task (``drift``, `spec.Drift`) changes the envs' params from the generation that
+starts at its episode on; an `online_phase.OnlineLearner` (``learner``) walks that world
+before each generation, measures the policy features (``RlHistory.online``) and lets an
+online stack learn.
 """
 
 from __future__ import annotations
@@ -41,6 +46,7 @@ class RlHistory:
     steps: list[int] = field(default_factory=list)  # env steps per generation
     rollout_seconds: list[float] = field(default_factory=list)
     seconds: float = 0.0  # wall time of the RL phase, over all sessions
+    online: list[dict[str, float]] = field(default_factory=list)  # per gen: name -> best |r|
 
     def state_dict(self) -> dict[str, Any]:
         return {
@@ -50,6 +56,7 @@ class RlHistory:
             "steps": list(self.steps),
             "rollout_seconds": list(self.rollout_seconds),
             "seconds": self.seconds,
+            "online": [dict(o) for o in self.online],
         }
 
     @classmethod
@@ -61,6 +68,7 @@ class RlHistory:
             steps=list(d["steps"]),
             rollout_seconds=list(d["rollout_seconds"]),
             seconds=float(d["seconds"]),
+            online=[dict(o) for o in d.get("online", [])],  # absent before online learning
         )
 
     def episode_returns(self) -> Tensor:
@@ -103,6 +111,8 @@ class RlPhase:
         device: torch.device | str = "cpu",
         progress: bool = False,
         stepping: Callable[[], Any] = nullcontext,
+        drift: Any = None,
+        learner: Any = None,
     ) -> None:
         from torch_sfa.rl import LinearPolicy
 
@@ -126,6 +136,8 @@ class RlPhase:
         self.optimizer = make_optimizer(center, derive_seed(seed, "opt"))
         self.max_steps = int(rl.max_steps or env.params.max_steps)  # build() checks one is set
         self.history = RlHistory()
+        self.drift, self.learner = drift, learner
+        self.base_params = env.params  # the world before any drift
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Continue from a checkpoint loaded on the CPU: tensors move to the run's device,
@@ -145,10 +157,22 @@ class RlPhase:
         return self.history.generation * self.episodes_per_generation
 
     def step(self) -> Tensor:
-        """Play one generation; return its episode returns (R, P * episodes_per_sample)."""
+        """Play one generation; return its episode returns (R, P * episodes_per_sample).
+        The drift and the learner come first, outside ``stepping`` (the learner's update
+        multiplies large matrices); the search and its rollout run inside it."""
+        g = self.history.generation
+        world = self.base_params
+        if self.drift is not None:
+            world = self.drift.params_at(self.episodes_done, self.base_params)
+            self.env.params = world
+        if self.learner is not None:
+            self.history.online.append(self.learner.step(g, world))
+        with self.stepping():
+            return self._play(g)
+
+    def _play(self, g: int) -> Tensor:
         from torch_sfa.rl import rollout
 
-        g = self.history.generation
         if self.features.noise_std > 0:
             noise_seed = derive_seed(self.seed, "rl-noise", g)
             self.features.generator = seeded_generator(noise_seed, self.device)
@@ -204,8 +228,7 @@ class RlPhase:
         try:
             while h.generation < self.generations:
                 t0 = time.perf_counter()
-                with self.stepping():
-                    returns = self.step()
+                returns = self.step()
                 h.seconds += time.perf_counter() - t0
                 on_generation(h, returns)
                 bar.update(per_gen)

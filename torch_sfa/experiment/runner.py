@@ -25,6 +25,7 @@ from torch_sfa.experiment import checkpoint, jobenv, run_dir
 from torch_sfa.experiment import tensorboard_logs as tb
 from torch_sfa.experiment.build import build
 from torch_sfa.experiment.metrics import summarize, summary_text
+from torch_sfa.experiment.online_phase import OnlineLearner
 from torch_sfa.experiment.rl_phase import RlHistory, RlPhase
 from torch_sfa.experiment.sfa_phase import (
     SfaAnalysis,
@@ -44,6 +45,8 @@ def _log_history(writer: Any, history: RlHistory, per_generation: int) -> None:
         secs = history.rollout_seconds[g]
         steps_per_s = history.steps[g] / max(secs, 1e-9)
         tb.log_generation(writer, g * per_generation, returns, history.stats[g], steps_per_s)
+        if g < len(history.online):
+            tb.log_online(writer, g * per_generation, history.online[g])
 
 
 def _figures(out: Path, history: RlHistory, analysis: SfaAnalysis, title: str, shape) -> None:
@@ -112,6 +115,17 @@ def _run_locked(exp: Experiment, out: Path) -> dict[str, Any]:
             tb.log_analysis(writer, analysis, since=purge_step)
 
         env = exp.task.make_env(exp.rl.runs * per_gen, exp.device, derive_seed(exp.seed, "rl-env"))
+        learner = None
+        if exp.online.frames:
+            learner = OnlineLearner(
+                features,
+                exp.task,
+                exp.online,
+                seed=exp.seed,
+                device=exp.device,
+                source=exp.features.source,
+                stepping=exp.stepping,
+            )
         rl = RlPhase(
             features,
             env,
@@ -122,6 +136,8 @@ def _run_locked(exp: Experiment, out: Path) -> dict[str, Any]:
             device=exp.device,
             progress=exp.logging.progress,
             stepping=exp.stepping,
+            drift=exp.task.drift,
+            learner=learner,
         )
         if ckpt is not None:
             rl.load_state_dict(ckpt["rl"])
@@ -143,6 +159,8 @@ def _run_locked(exp: Experiment, out: Path) -> dict[str, Any]:
             secs = max(history.rollout_seconds[g], 1e-9)
             sps = history.steps[g] / secs
             tb.log_generation(writer, g * per_gen, returns, history.stats[g], sps)
+            if history.online:
+                tb.log_online(writer, g * per_gen, history.online[g])
 
         save()  # after the SFA phase: a resumed run never refits
         if not rl.run(on_generation, save):

@@ -84,7 +84,22 @@ def walk_schema() -> type:
 
 
 #: task keys that are not params fields of the environment
-TASK_KEYS = ("name", "time_frame", "walk")
+TASK_KEYS = ("name", "time_frame", "walk", "drift")
+
+
+def drift_schema(params_type: type) -> type:
+    """A drifting task: from RL episode ``at_episode`` on, the params fields set here (null =
+    unchanged) replace the task's; generated from the params type."""
+    hints = typing.get_type_hints(params_type)
+    fields: list[tuple[str, Any, Any]] = [("at_episode", Optional[int], field(default=None))]  # noqa: UP045
+    for f in dataclasses.fields(params_type):
+        fields.append((f.name, _optional(hints[f.name]), field(default=None)))
+    doc = "The world's change: at_episode and the params fields it changes (null = unchanged)."
+    return dataclasses.make_dataclass(
+        f"{params_type.__name__.removesuffix('Params')}DriftConfig",
+        fields,
+        namespace={"__doc__": doc, "__module__": __name__},
+    )
 
 
 def _optional(hint: Any) -> Any:
@@ -97,12 +112,14 @@ def _optional(hint: Any) -> Any:
 
 def task_schema(name: str, params_type: type) -> type:
     """The schema of task ``name``: every field of ``params_type`` (null = its default),
-    plus ``name``, ``time_frame`` and ``walk``."""
+    plus ``name``, ``time_frame``, ``walk`` and ``drift``."""
     hints = typing.get_type_hints(params_type)
     fields: list[tuple[str, Any, Any]] = [("name", str, field(default=name))]
     fields += [("time_frame", bool, field(default=False))]
     walk = walk_schema()
     fields += [("walk", walk, field(default_factory=walk))]
+    drift = drift_schema(params_type)
+    fields += [("drift", drift, field(default_factory=drift))]
     for f in dataclasses.fields(params_type):
         fields.append((f.name, _optional(hints[f.name]), field(default=None)))
     doc = f"Task ``{name}``: {params_type.__name__} fields (null = default), time frame, walk."
@@ -279,6 +296,30 @@ class RlConfig:
 
 
 @dataclass
+class OnlineConfig:
+    """Online features in the RL phase: before each generation, ``frames`` frames of the
+    SFA-phase walk (``envs`` environments) in the world the agent faces now; the policy
+    features' correlation with the driving force is measured on them (before learning:
+    prequential), then the stack's OnlineSFA layers learn from them. 0: off."""
+
+    frames: int = 0
+    envs: int = 64
+
+    def __post_init__(self) -> None:
+        _check_int("online", "frames", self.frames, 0)
+        _check_int("online", "envs", self.envs, 1)
+        if self.frames and self.frames // self.envs < 2:
+            raise ArgumentError(
+                "online", "frames", self.frames, f"gives < 2 frames per env (envs={self.envs})"
+            )
+
+    @property
+    def steps(self) -> int:
+        """Walk steps per environment and generation."""
+        return self.frames // self.envs
+
+
+@dataclass
 class LoggingConfig:
     """TensorBoard frames, terminal progress bars and PNG figures."""
 
@@ -312,6 +353,7 @@ class Config:
     collect: CollectConfig = field(default_factory=CollectConfig)
     analysis: AnalysisConfig = field(default_factory=AnalysisConfig)
     rl: RlConfig = field(default_factory=RlConfig)
+    online: OnlineConfig = field(default_factory=OnlineConfig)
     logging: LoggingConfig = field(default_factory=LoggingConfig)
     paths: PathsConfig = field(default_factory=PathsConfig)
 
@@ -320,9 +362,15 @@ def stack_factories() -> tuple[Any, ...]:
     """The stack factories a ``features`` config can name: each gets a schema
     ``stack/<name>_schema`` (a features YAML puts it at ``stack``). A new feature pipeline is
     one factory here and one ``conf/features/*.yaml``."""
-    from torch_sfa import stacks
+    from torch_sfa import online, stacks
 
-    return (stacks.sfa_stack, stacks.pca_stack, stacks.pca_ica_stack, stacks.hsfa_stack)
+    return (
+        stacks.sfa_stack,
+        stacks.pca_stack,
+        stacks.pca_ica_stack,
+        stacks.hsfa_stack,
+        online.online_sfa_stack,
+    )
 
 
 def register_configs() -> None:

@@ -17,7 +17,13 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
-from torch_sfa.experiment.schema import AnalysisConfig, CollectConfig, LoggingConfig, RlConfig
+from torch_sfa.experiment.schema import (
+    AnalysisConfig,
+    CollectConfig,
+    LoggingConfig,
+    OnlineConfig,
+    RlConfig,
+)
 
 Policy = Callable[[Tensor, Any], Tensor]
 OptimizerFactory = Callable[[Tensor, int], Any]
@@ -45,13 +51,27 @@ class Walk:
 
 
 @dataclass(frozen=True)
+class Drift:
+    """The world changes in the RL phase: from the first generation that starts at or after
+    RL episode ``at_episode`` (per search) on, the envs run with ``params``."""
+
+    at_episode: int
+    params: Any
+
+    def params_at(self, episodes_done: int, before: Any) -> Any:
+        """The params of a generation that starts after ``episodes_done`` episodes."""
+        return self.params if episodes_done >= self.at_episode else before
+
+
+@dataclass(frozen=True)
 class Task:
-    """One registered task with its params, time frame and SFA-phase walk."""
+    """One registered task with its params, time frame, SFA-phase walk and optional drift."""
 
     name: str
     params: Any
     time_frame: bool
     walk: Walk
+    drift: Drift | None = None
 
     def make_env(self, num_envs: int, device: torch.device, seed: int) -> Any:
         """``num_envs`` environments; frames go to a ring of buffers (``collect`` copies
@@ -119,6 +139,7 @@ class Experiment:
     outputs_root: Path
     config: dict[str, Any]
     hparams: dict[str, Any]
+    online: OnlineConfig = field(default_factory=OnlineConfig)
 
     @property
     def title(self) -> str:

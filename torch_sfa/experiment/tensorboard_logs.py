@@ -125,6 +125,13 @@ def log_generation(
         writer.add_scalar(f"optimizer/{k}", v, x)
 
 
+def log_online(writer: SummaryWriter, first_episode: int, corr: Mapping[str, float]) -> None:
+    """One generation's online measurement: the policy features' best |r| with each
+    driving-force component (``online/corr/<name>``), at the generation's first episode."""
+    for name, value in corr.items():
+        writer.add_scalar(f"online/corr/{name}", value, first_episode)
+
+
 def hparam_value(v: Any) -> int | float | str | bool:
     return v if isinstance(v, (int, float, str, bool)) else str(v)
 

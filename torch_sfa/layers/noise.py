@@ -8,7 +8,7 @@ import torch
 from torch import Tensor, nn
 
 from ..errors import ArgumentError
-from ..seeding import seeded_generator
+from ..seeding import derive_seed, seeded_generator
 from .arguments import check_nonnegative, check_seed
 from .data import check_float
 
@@ -60,12 +60,16 @@ class Noise(nn.Module):
             raise ArgumentError("Noise", "generator", generator, "cannot be given with a seed")
         self.generator = generator
         self._generators: dict[str, torch.Generator] = {}
+        self._tags: tuple[int | str, ...] = ()
 
-    def reseed(self) -> Noise:
+    def reseed(self, *tags: int | str) -> Noise:
         """Restart the draws of ``seed`` (the generators are recreated on next use), so the
         next forward draws what a fresh layer would. No effect with an explicit
-        ``generator`` (the caller owns it) or the global RNG. `torch_sfa.fit` calls it."""
+        ``generator`` (the caller owns it) or the global RNG. `torch_sfa.fit` calls it.
+        With ``tags`` the draws restart from ``derive_seed(seed, *tags)`` instead: another
+        reproducible stream per tag (online learning reseeds per RL generation)."""
         self._generators.clear()
+        self._tags = tags
         return self
 
     def _generator(self, device: torch.device) -> torch.Generator | None:
@@ -79,7 +83,8 @@ class Noise(nn.Module):
             return None
         key = str(device)
         if key not in self._generators:
-            self._generators[key] = seeded_generator(self.seed, device)
+            seed = derive_seed(self.seed, *self._tags) if self._tags else self.seed
+            self._generators[key] = seeded_generator(seed, device)
         return self._generators[key]
 
     def forward(self, x: Tensor) -> Tensor:

@@ -1,0 +1,165 @@
+"""Online SFA (issue 16) on Pong: stationarity against batch SFA, recovery after a drift,
+and the update throughput with the solve cost apart.
+
+The data are the experiment's own random walks (``build`` of ``conf/``, the SFA-phase walk
+and its seeds): the stack is fitted on ``collect.frames`` walk frames as in ``train.py``, the
+correlations are table 4.1's (the best |r| of the 8 slowest outputs with each driving-force
+component) on a fresh analysis walk of the world the features face.
+
+1. Stationarity: the thesis stack fitted in batch, and the `online_sfa_stack` fitted the same
+   way and then updated on ``--frames`` more walk frames of the same world.
+2. Drift: the world changes (``--drift camera_x=1``, any PongParams fields); the frozen
+   stack and the online one (updating on a walk of the new world) measured every
+   ``--every`` frames; recovery = the first count of frames after which every component
+   is back to >= 0.9 of its pre-drift correlation.
+3. Throughput: ``update`` frames/s on one thread without solves, and the seconds of one
+   solve of the whole stack.
+
+    python benchmarks/results_online.py --image-size 10 --drift camera_x=1
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+from pathlib import Path
+
+import torch
+from hydra import compose, initialize_config_dir
+
+import torch_sfa as ts
+from torch_sfa.experiment import build
+from torch_sfa.experiment.sfa_phase import collect_walk_data
+from torch_sfa.online import online_layers, online_sfa_stack, update
+
+ROOT = Path(__file__).resolve().parents[1]
+COMPONENTS = ("ball_x", "ball_y", "paddle_y")  # table 4.1
+
+
+def parse_drift(items: list[str]) -> dict[str, float | int]:
+    out: dict[str, float | int] = {}
+    for item in items:
+        key, _, value = item.partition("=")
+        out[key] = int(value) if value.lstrip("-").isdigit() else float(value)
+    return out
+
+
+def table_corr(stack: torch.nn.Module, data, names: tuple[str, ...], k: int = 8) -> list[float]:
+    """Table 4.1: per component, the best |r| among the k slowest outputs."""
+    with torch.no_grad():
+        y = stack(data.inputs)
+    _, eta = ts.slowness(y, data.starts)
+    slow = eta.argsort()[:k]
+    r = ts.correlation(y[..., slow], data.driving_force).abs().max(1).values
+    return [float(r[names.index(c)]) for c in COMPONENTS]
+
+
+def fmt(values: list[float]) -> str:
+    return " / ".join(f"{v:.3f}" for v in values)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--image-size", type=int, default=10)
+    ap.add_argument("--half-life", type=float, default=64000.0, help="frames")
+    ap.add_argument("--solve-every", type=int, default=16000, help="frames")
+    ap.add_argument("--frames", type=int, default=192000, help="update frames per part")
+    ap.add_argument("--every", type=int, default=32000, help="frames between measurements")
+    ap.add_argument("--steps", type=int, default=50, help="time steps per update chunk")
+    ap.add_argument("--drift", nargs="*", default=["camera_x=1"], help="PongParams fields")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--parts", default="stationary,drift,speed")
+    a = ap.parse_args()
+    parts = set(a.parts.split(","))
+    torch.set_num_threads(1)
+
+    overrides = ["task=pong", f"task.image_size={a.image_size}", f"seed={a.seed}"]
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose("config", overrides=[*overrides, "paths.output_dir=outputs/online"])
+    exp = build(cfg)
+    task, envs = exp.task, exp.collect.envs
+    names = task.driving_force_names
+    drifted = dataclasses.replace(
+        task, params=dataclasses.replace(task.params, **parse_drift(a.drift))
+    )
+
+    def walk(t, frames: int, tag: str):
+        return collect_walk_data(t, frames=frames, envs=envs, seed=a.seed, tag=tag)
+
+    def online() -> torch.nn.Sequential:
+        stack = online_sfa_stack(seed=a.seed, half_life=a.half_life, solve_every=a.solve_every)
+        return ts.fit(stack, train.inputs, episode_starts=train.starts)
+
+    def stream(stack, data, measure) -> list[tuple[int, list[float]]]:
+        out, done = [], 0
+        for t0 in range(0, data.inputs.shape[1], a.steps):
+            x, s = data.inputs[:, t0 : t0 + a.steps], data.starts[:, t0 : t0 + a.steps]
+            update(stack, x, s)
+            done += x.shape[0] * x.shape[1]
+            if done % a.every < envs * a.steps:
+                out.append((done, measure(stack)))
+        return out
+
+    train = walk(task, exp.collect.frames, "collect")
+    fresh = walk(task, exp.analysis.frames, "analysis")
+    corr_names = " / ".join(COMPONENTS)
+    print(f"Pong {a.image_size}x{a.image_size}, half_life {a.half_life:g}, solve_every "
+          f"{a.solve_every}, chunks of {envs} x {a.steps}; corr = {corr_names}")  # fmt: skip
+    batch = ts.fit(ts.sfa_stack(seed=a.seed), train.inputs, episode_starts=train.starts)
+    before = table_corr(batch, fresh, names)
+    print(f"batch SFA: {fmt(before)}")
+
+    if "stationary" in parts:
+        more = walk(task, a.frames, "online")
+        stack = online()
+        curve = stream(stack, more, lambda s: table_corr(s, fresh, names))
+        print("\n| frames of updates | online | largest |diff| to batch |\n|---|---|---|")
+        for n, c in curve:
+            gap = max(abs(x - y) for x, y in zip(c, before, strict=True))
+            print(f"| {n} | {fmt(c)} | {gap:.3f} |")
+
+    if "drift" in parts:
+        fresh_after = walk(drifted, exp.analysis.frames, "analysis-drift")
+        frozen = table_corr(batch, fresh_after, names)
+        print(f"\ndrift {' '.join(a.drift)}: frozen batch stack {fmt(frozen)}")
+        stack = online()
+        after = walk(drifted, a.frames, "online-drift")
+        curve = stream(stack, after, lambda s: table_corr(s, fresh_after, names))
+        print("\n| frames after the drift | online | >= 0.9 of pre-drift |\n|---|---|---|")
+        recovered = None
+        for n, c in curve:
+            ok = all(x >= 0.9 * y for x, y in zip(c, before, strict=True))
+            recovered = n if ok and recovered is None else recovered
+            print(f"| {n} | {fmt(c)} | {'yes' if ok else 'no'} |")
+        print(f"recovered after: {recovered if recovered is not None else 'not within'} frames")
+
+    if "speed" in parts:
+        more = walk(task, 64 * 500, "speed")
+        stack = online()
+        for m in online_layers(stack):
+            m.solve_every = 10**12
+        chunks = [
+            (more.inputs[:, t : t + a.steps], more.starts[:, t : t + a.steps])
+            for t in range(0, 500, a.steps)
+        ]
+        update(stack, *chunks[0])  # warm-up
+        times = []
+        for x, s in chunks[1:]:
+            t0 = time.perf_counter()
+            update(stack, x, s)
+            times.append(time.perf_counter() - t0)
+        per = sorted(times)[len(times) // 2]
+        t0 = time.perf_counter()
+        for m in online_layers(stack):
+            m.solve()
+        solve = time.perf_counter() - t0
+        rate = envs * a.steps / per
+        print(f"\nupdate (1 thread, median of {len(times)} chunks): {rate:,.0f} frames/s; "
+              f"one solve of all {len(online_layers(stack))} layers: {solve:.3f} s "
+              f"(= {solve / a.solve_every * 1e6:.1f} us per frame at solve_every {a.solve_every}; "
+              f"with solves {1 / (1 / rate + solve / a.solve_every):,.0f} frames/s)")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
