@@ -84,7 +84,7 @@ def test_online_stack_fits_like_sfa_without_online_frames(tiny):
         (["task.drift.at_episode=5"], "task.drift.at_episode"),
         (["task.drift.at_episode=-1", "task.drift.camera_x=1"], "task.drift.at_episode"),
         (["task.drift.at_episode=5", "task.drift.camera_x=99"], "task.drift.camera_x"),
-        (["task.drift.at_episode=5", "task.drift.court_brightness=2.0"], "task.drift.court_brightness"),
+        (["task.drift.at_episode=5", "task.drift.court_brightness=2.0"], "task.drift.court_brightness"),  # noqa: E501
         (["online.frames=-1"], "online.frames"),
         (["online.frames=4", "online.envs=4"], "online.frames"),
         (["features=sfa_online", "features.stack.half_life=0"], "features.stack.half_life"),

@@ -30,6 +30,10 @@ class OnlineSFA(SFA):
     The window thus holds about ``half_life / ln 2`` frames whatever the batch size. A solve
     is SFA's solve of those weighted moments (the same whitening, rank rule and
     ``out_features``/``clip``), so with ``half_life=inf`` it is batch SFA on all frames seen.
+    One rule is added: a column that was constant over every frame since the last solve
+    is constant now (exact zero coefficients), because forgetting never takes the variance
+    of a pixel that went dark to exactly zero, and the unit-free rank would whiten its
+    fading past back to unit variance.
 
     ``fit``/``partial_fit``/``finalize`` (and `torch_sfa.fit`) are batch SFA without
     forgetting (chunks of a dataset need not be in time order); ``finalize`` keeps the
@@ -72,6 +76,7 @@ class OnlineSFA(SFA):
         self.align = check_choice(name, "align", align, ALIGNMENTS)
         self._tail: Tensor | None = None  # (N, D) last input frame of each sequence
         self._since_solve = 0  # frames added since the last solve
+        self._recent: Tensor | None = None  # (2, D) min and max of each column since then
         self.solves = 0  # solves since construction or reset (fit counts one)
 
     @property
@@ -85,7 +90,7 @@ class OnlineSFA(SFA):
 
     def reset(self) -> OnlineSFA:
         super().reset()
-        self._tail, self._since_solve, self.solves = None, 0, 0
+        self._tail, self._since_solve, self.solves, self._recent = None, 0, 0, None
         return self
 
     # -- batch fit: SFA's, keeping the statistics for update ---------------------------
@@ -141,7 +146,7 @@ class OnlineSFA(SFA):
             self._solve()
             if previous is not None:
                 self._align_to(*previous)
-        self._since_solve = 0
+        self._since_solve, self._recent = 0, None
         self.solves += 1
         return self
 
@@ -161,6 +166,13 @@ class OnlineSFA(SFA):
             keep = None if keep is None else keep[:, 1:]
         first = t - dx.shape[1]  # the step index of dx[:, 0]
         self._tail = x[:, -1].clone()
+        flat = x.reshape(n * t, d)
+        seen = torch.stack([flat.amin(0), flat.amax(0)]).to(torch.float64)
+        if self._recent is not None:
+            seen = torch.stack(
+                [torch.minimum(seen[0], self._recent[0]), torch.maximum(seen[1], self._recent[1])]
+            )
+        self._recent = seen
         rate = 0.5 ** (n / self.half_life)  # per time step
         if rate < 1:
             self._scale(rate**t)
@@ -198,6 +210,23 @@ class OnlineSFA(SFA):
         mom.scatter *= factor
         st.dscatter *= factor
         st.nd *= factor
+
+    def _solve(self) -> None:
+        """SFA's solve, with the columns that were constant in every frame since the last
+        solve treated as constant (exact zero coefficients): forgetting never brings a
+        variance to exactly zero, so without this a pixel that went dark in a drift would
+        keep its old, ever smaller variance and be whitened back to unit variance."""
+        recent = self._recent
+        if recent is None or bool((recent[1] > recent[0]).all()):
+            super()._solve()
+            return
+        st = self._stats
+        if st.nd == 0:
+            super()._solve()  # its error
+        live = (recent[1] > recent[0]).to(torch.float64)
+        mask = live[:, None] * live
+        mean, cov = st.moments.mean_cov()
+        self._solve_from(mean, cov * mask, symmetric(st.dscatter) / st.nd * mask)
 
     def _recentre(self) -> None:
         """Move the shift to the current mean (exact), so a drifting mean never makes the
@@ -245,12 +274,15 @@ class OnlineSFA(SFA):
             )
         if self._tail is not None:
             state["tail"] = self._tail
+        if self._recent is not None:
+            state["recent"] = self._recent
         return state
 
     def set_extra_state(self, state: dict[str, Any]) -> None:
         self._since_solve = int(state.get("since_solve", 0))
         self.solves = int(state.get("solves", 0))
         self._tail = state.get("tail")
+        self._recent = state.get("recent")
         if "scatter" not in state:
             self._stats = None
             return
