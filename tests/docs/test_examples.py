@@ -1,0 +1,95 @@
+"""The tutorial scripts in examples/ run at small sizes and show what the guide says.
+
+Each script has a ``main(argv)`` returning its numbers; figures go to ``tmp_path`` (the
+committed ones in docs/figures/ are made by running the scripts with their defaults).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+HAVE_MPL = importlib.util.find_spec("matplotlib") is not None
+
+
+def load(name: str):
+    """Import examples/<name>.py as a module (its directory on sys.path for `_common`)."""
+    if str(EXAMPLES) not in sys.path:
+        sys.path.insert(0, str(EXAMPLES))
+    spec = importlib.util.spec_from_file_location(f"example_{name}", EXAMPLES / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def check_figure(path: Path) -> None:
+    if HAVE_MPL:
+        assert path.stat().st_size > 1000, path
+    else:
+        assert not path.exists()
+
+
+def test_toy_problem_recovers_sin(tmp_path):
+    fig = tmp_path / "toy.png"
+    out = load("toy_sfa").main(["--steps", "1000", "--figure", str(fig)])
+    assert abs(out["corr"]) > 0.99
+    assert out["eta_out"] == pytest.approx(1.0, abs=0.05)  # one oscillation: sin(t) on [0, 2pi]
+    assert out["eta_in_min"] > 5  # while both inputs are fast
+    check_figure(fig)
+
+
+def test_fit_stack_three_ways_agree(tmp_path):
+    fig = tmp_path / "eta.png"
+    argv = ["--envs", "8", "--steps", "500", "--image-size", "5", "--figure", str(fig)]
+    out = load("fit_stack").main(argv)
+    assert out["gap"] < 1e-3  # tensor, chunk list and stream fit the same stack
+    assert out["eta_min"] < out["eta_pixels_min"]  # slower than any pixel
+    assert out["corr_paddle_y"] > 0.8
+    check_figure(fig)
+
+
+def test_torch_model_head_learns_and_state_reloads():
+    out = load("torch_model").main(["--envs", "8", "--steps", "400", "--epochs", "150"])
+    assert out["mse"] < 0.8  # clearly better than predicting the mean (about 1)
+    assert out["same"] and out["grad_norm"] > 0 and math.isnan(out["compiled_gap"])
+
+
+def test_envs_collect_shapes(tmp_path):
+    fig = tmp_path / "frames.png"
+    out = load("envs_collect").main(["--envs", "2", "--steps", "60", "--figure", str(fig)])
+    assert out["pong_frames"] == (2, 60, 400) and out["cart_frames"] == (2, 60, 500)
+    assert 0 <= out["min"] and out["max"] <= 1
+    check_figure(fig)
+
+
+def test_black_box_optimizers_improve(tmp_path):
+    fig = tmp_path / "bb.png"
+    argv = ["--runs", "4", "--generations", "600", "--figure", str(fig)]
+    out = load("black_box").main(argv)
+    start = -load("black_box").fitness(torch.zeros(5, dtype=torch.float64))
+    for name in ("FEM", "hill climber"):
+        assert -out[name] < 1e-2 * float(start), name  # 100x better than the start
+    check_figure(fig)
+
+
+def test_hsfa_pong_finds_the_paddle(tmp_path):
+    fig = tmp_path / "hsfa.png"
+    argv = ["--size", "30", "--envs", "4", "--steps", "800", "--figure", str(fig)]
+    out = load("hsfa_pong").main(argv)
+    assert out["out_shape"] == (4, 800, 32)
+    assert out["corr_paddle_y"] > 0.85 and out["corr_ball_y"] > 0.85  # held-out data
+    check_figure(fig)
+
+
+def test_train_from_python_stops_and_resumes(tmp_path):
+    out = load("train_from_python").main(["--out", str(tmp_path)])
+    assert out["first"].get("interrupted") is True
+    assert out["saved"]["final_reward"] == out["metrics"]["final_reward"]
+    assert out["saved"]["episodes"] == 6
+    assert (out["out"] / "checkpoint.pt").exists()
