@@ -2,6 +2,13 @@ site_name: torch_sfa
 site_description: Slow Feature Analysis for PyTorch, and the learning system of a thesis on slowness for reinforcement learning
 docs_dir: docs
 strict: true
+watch: [torch_sfa, examples]
+# --strict turns every one of these into an error: a broken link, anchor or page fails CI
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
 
 theme:
   name: material
@@ -22,6 +29,10 @@ markdown_extensions:
   - pymdownx.highlight
   - pymdownx.superfences
   - pymdownx.details
+  - pymdownx.snippets:
+      base_path: ["."]
+      check_paths: true
+      dedent_subsections: true
 
 plugins:
   - search

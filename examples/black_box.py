@@ -18,6 +18,7 @@ from _common import FIGURES, pyplot
 from torch_sfa.optim import FEM, HillClimber
 
 
+# --8<-- [start:core]
 def fitness(x: torch.Tensor) -> torch.Tensor:
     """Minus an ellipsoid of condition 100 around (3, ..., 3), for (..., d) points: maximum 0."""
     weights = torch.logspace(0, 2, x.shape[-1], dtype=x.dtype)
@@ -34,6 +35,9 @@ def search(opt, generations: int, popsize: int) -> list[float]:
     return curve
 
 
+# --8<-- [end:core]
+
+
 def main(argv: list[str] | None = None) -> dict[str, float]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=20, help="independent searches R")
@@ -42,11 +46,13 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     parser.add_argument("--figure", default=str(FIGURES / "black_box.png"), help="'' for none")
     args = parser.parse_args(argv)
 
+    # --8<-- [start:run]
     start = torch.zeros(args.runs, args.dim, dtype=torch.float64)  # R searches from 0
     curves = {
         "FEM": search(FEM(start, std=0.5, seed=0), args.generations, popsize=1),
         "hill climber": search(HillClimber(start, std=0.05, seed=0), args.generations, 1),
     }
+    # --8<-- [end:run]
     for name, curve in curves.items():
         print(f"{name:13s} median f after {args.generations} generations: {curve[-1]:.2e}")
 

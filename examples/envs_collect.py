@@ -20,6 +20,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     parser.add_argument("--figure", default=str(FIGURES / "envs_frames.png"), help="'' for none")
     args = parser.parse_args(argv)
 
+    # --8<-- [start:core]
     # the Gymnasium vector API, batched: one call steps every game
     env = Pong(args.envs, image_size=20)
     gen = torch.Generator().manual_seed(0)
@@ -42,6 +43,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
             f"{name}: frames {tuple(data.frames.shape)}, driving force "
             f"{tuple(data.driving_force.shape)}, {episodes} episodes"
         )
+    # --8<-- [end:core]
 
     plt = pyplot() if args.figure else None
     if plt is not None:

@@ -37,6 +37,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     parser.add_argument("--figure", default=str(FIGURES / "fit_stack_eta.png"), help="'' for none")
     args = parser.parse_args(argv)
 
+    # --8<-- [start:core]
     data = collect(Pong(args.envs, image_size=args.image_size), args.steps, seed=0)
     frames, starts = data.frames, data.episode_starts  # (B, T, D) and (B, T) bool
     print(f"frames {tuple(frames.shape)}, {int(starts.sum())} episode starts")
@@ -55,6 +56,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
             yield f.clone(), s  # e.g. rendered or read from disk here
 
     streamed = torch_sfa.fit(make_stack(), stream)
+    # --8<-- [end:core]
 
     with torch.no_grad():
         y = {
@@ -64,6 +66,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     gap = max(float((y[k] - y["whole"]).abs().max()) for k in ("chunks", "stream"))
     print(f"largest difference between the three fits' outputs: {gap:.2e}")
 
+    # --8<-- [start:analysis]
     _, eta = torch_sfa.slowness(y["whole"], starts)
     _, eta_pixels = torch_sfa.slowness(frames, starts)
     idx, corr = torch_sfa.best_correlations(y["whole"], data.driving_force)
@@ -72,6 +75,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     print(f"slowest pixel: eta {float(eta_pixels.nan_to_num(float('inf')).min()):.1f}")
     for name, i, r in zip(names, idx.tolist(), corr.tolist(), strict=True):
         print(f"  {name:9s} best feature {i}  corr {r:+.3f}")
+    # --8<-- [end:analysis]
 
     plt = pyplot() if args.figure else None
     if plt is not None:

@@ -27,6 +27,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     parser.add_argument("--figure", default=str(FIGURES / "hsfa_pong.png"), help="'' for none")
     args = parser.parse_args(argv)
 
+    # --8<-- [start:core]
     train = collect(Pong(args.envs, image_size=args.size), args.steps, seed=0)
     test = collect(Pong(args.envs, image_size=args.size), args.steps, seed=1)
     hsfa = torch_sfa.hsfa_stack((args.size, args.size), seed=0)
@@ -40,6 +41,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     idx, corr = torch_sfa.best_correlations(slow, test.driving_force)
     for name, i, r in zip(names, idx.tolist(), corr.tolist(), strict=True):
         print(f"  {name:9s} best feature {i:2d}  corr {r:+.3f} (held-out)")
+    # --8<-- [end:core]
 
     plt = pyplot() if args.figure else None
     if plt is not None:

@@ -28,6 +28,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     parser.add_argument("--compile", action="store_true", help="also run torch.compile")
     args = parser.parse_args(argv)
 
+    # --8<-- [start:core]
     train = collect(Pong(args.envs, image_size=10), args.steps, seed=0)
     test = collect(Pong(args.envs, image_size=10), args.steps, seed=1)
     stack = torch_sfa.stacks.sfa_stack(layers=3, out_features=16, seed=0)
@@ -66,6 +67,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     copy.eval()
     same = bool(torch.equal(copy(test.frames), stack(test.frames)))
     print("reloaded stack gives the same features:", same)
+    # --8<-- [end:core]
     # stack.to("cuda"), stack.double() move or cast the buffers like any module's
 
     compiled_gap = float("nan")

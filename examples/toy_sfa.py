@@ -25,6 +25,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     parser.add_argument("--figure", default=str(FIGURES / "toy_sfa.png"), help="'' for none")
     args = parser.parse_args(argv)
 
+    # --8<-- [start:core]
     t = torch.linspace(0, 2 * math.pi, args.steps, dtype=torch.float64)
     x = torch.stack([torch.sin(t) + torch.cos(11 * t) ** 2, torch.cos(11 * t)], dim=-1)  # (T, 2)
 
@@ -37,6 +38,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     _, eta_out = torch_sfa.slowness(y[:, None])
     print(f"eta of the inputs: {eta_in.tolist()}  (oscillations per sequence)")
     print(f"eta of the slowest feature: {float(eta_out[0]):.3f}, corr with sin(t): {corr:+.6f}")
+    # --8<-- [end:core]
 
     plt = pyplot() if args.figure else None
     if plt is not None:

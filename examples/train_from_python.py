@@ -22,6 +22,7 @@ from torch_sfa.experiment import run
 CONF = Path(__file__).resolve().parents[1] / "conf"
 
 
+# --8<-- [start:core]
 def config(out: Path, *overrides: str):
     """The config `python train.py <overrides>` would run, writing into ``out``."""
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
@@ -32,6 +33,9 @@ def config(out: Path, *overrides: str):
     return cfg
 
 
+# --8<-- [end:core]
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=None, help="run dir (default: a temporary one)")
@@ -39,6 +43,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = parser.parse_args(argv)
     out = Path(args.out or tempfile.mkdtemp(prefix="torch_sfa_run_")) / "job"
 
+    # --8<-- [start:run]
     # experiment=smoke: a tiny budget; the stack shrunk to 2 layers of 16 features
     small = [
         "experiment=smoke",
@@ -57,6 +62,7 @@ def main(argv: list[str] | None = None) -> dict:
     metrics = run(config(out, *small, "resume=true"))
     print("final reward:", metrics["final_reward"])
     print("files:", sorted(p.name for p in out.iterdir()))
+    # --8<-- [end:run]
     saved = json.loads((out / "metrics.json").read_text())
     return {"first": first, "metrics": metrics, "saved": saved, "out": out}
 

@@ -93,3 +93,18 @@ def test_train_from_python_stops_and_resumes(tmp_path):
     assert out["saved"]["final_reward"] == out["metrics"]["final_reward"]
     assert out["saved"]["episodes"] == 6
     assert (out["out"] / "checkpoint.pt").exists()
+
+
+def test_guide_code_blocks_compile():
+    """The guide's own python blocks (not the ones included from examples/) are valid Python."""
+    import re
+
+    guide = Path(__file__).resolve().parents[2] / "docs" / "guide"
+    blocks = [
+        (page.name, block)
+        for page in sorted(guide.glob("*.md"))
+        for block in re.findall(r"```python\n(.*?)```", page.read_text(), re.S)
+    ]
+    assert len(blocks) >= 3
+    for name, block in blocks:
+        compile(block, name, "exec")
