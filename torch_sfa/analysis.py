@@ -29,6 +29,29 @@ def slowness(y: Tensor, episode_starts: Tensor | None = None) -> tuple[Tensor, T
     number of oscillations of a sine with the same delta. T is the sequence length, or
     the mean episode length when episode_starts is given. Constant features get NaN.
     Computed in float64, returned in y's dtype.
+
+    Args:
+        y: the signal, ``(T, D)`` or ``(..., T, D)`` (leading dims are sequences), T >= 2.
+        episode_starts: bool ``(..., T)``; True at t drops the difference across the reset.
+
+    Returns:
+        ``(delta, eta)``, each ``(D,)``.
+
+    Raises:
+        ValueError: fewer than 2 time steps, starts of the wrong shape, or no time
+            differences left.
+
+    Examples:
+        ```python
+        import math
+        import torch
+        import torch_sfa
+
+        t = torch.linspace(0, 2 * math.pi, 1000, dtype=torch.float64)
+        delta, eta = torch_sfa.slowness(torch.stack([torch.sin(t), torch.sin(5 * t)], -1))
+        # one and five oscillations over the sequence
+        assert torch.allclose(eta, torch.tensor([1.0, 5.0], dtype=eta.dtype), atol=0.01)
+        ```
     """
     y = check_data("slowness", y, min_time=2)
     starts = check_starts("slowness", episode_starts, y)
@@ -58,7 +81,19 @@ def _eta(delta: Tensor, t: float) -> Tensor:
 
 def correlation(features: Tensor, driving_force: Tensor) -> Tensor:
     """Pearson r (F, K) between each driving-force component and each feature, over all
-    samples of (..., T, K) and (..., T, F). Constant signals give r = 0."""
+    samples of (..., T, K) and (..., T, F). Constant signals give r = 0.
+
+    Args:
+        features: ``(..., T, K)``.
+        driving_force: ``(..., T, F)``, the same leading dims.
+
+    Returns:
+        ``r`` ``(F, K)`` in the dtype of ``features``: ``r[f, k]`` correlates component f
+        with feature k.
+
+    Raises:
+        ValueError: the leading dims differ.
+    """
     f = check_data("correlation", features)
     d = check_data("correlation", driving_force)
     if f.shape[:-1] != d.shape[:-1]:
@@ -83,7 +118,16 @@ def _pearson(cross: Tensor, dn: Tensor, fn: Tensor) -> Tensor:
 
 def best_correlations(features: Tensor, driving_force: Tensor) -> tuple[Tensor, Tensor]:
     """For each driving-force component: the index of the feature with the largest |r|
-    and that (signed) r. Returns (idx (F,), corr (F,))."""
+    and that (signed) r. Returns (idx (F,), corr (F,)).
+
+    Args:
+        features: ``(..., T, K)``.
+        driving_force: ``(..., T, F)``.
+
+    Returns:
+        ``(idx, corr)``: ``idx`` ``(F,)`` long, the best feature per component (the first on
+        ties); ``corr`` ``(F,)``, its signed Pearson r.
+    """
     return best_of(correlation(features, driving_force))
 
 

@@ -48,7 +48,11 @@ TRAIN_DURING_FIT: tuple[type[nn.Module], ...] = (Noise, nn.modules.dropout._Drop
 
 
 def leaves(module: nn.Module) -> list[nn.Module]:
-    """The layers of a (nested) nn.Sequential in order; any other module is one leaf."""
+    """The layers of a (nested) nn.Sequential in order; any other module is one leaf.
+
+    These are the layers `fit` visits: ``leaves(nn.Sequential(a, nn.Sequential(b, c)))``
+    is ``[a, b, c]``.
+    """
     if isinstance(module, nn.Sequential):
         return [leaf for child in module for leaf in leaves(child)]
     return [module]
@@ -119,6 +123,46 @@ def fit(
     module in eval mode.
     ``on_layer(i, layer)`` is called after each fittable layer is fitted (e.g. to count
     layers in a progress bar); ``i`` is the layer's index among the leaves.
+
+    Args:
+        module: the stack: an nn.Sequential (nested ones are flattened, `leaves`) or one
+            layer.
+        data: a tensor ``(B, T, D)`` or ``(T, D)``; a list of chunks; or a callable
+            returning a fresh iterable of chunks (a stream, re-run once per fittable
+            layer). A chunk is a tensor or a ``(tensor, episode_starts)`` pair.
+        episode_starts: bool ``(B, T)`` (or ``(T,)``) for a tensor ``data``, or a list
+            matching a list of chunks; True at t drops the difference ``x[t] - x[t-1]``.
+            With a stream the starts travel in the chunks.
+        on_layer: called as ``on_layer(i, layer)`` after each fitted layer.
+        cache_bytes: keep a stream's prefix output in memory once it fits this many bytes
+            (0: never).
+
+    Returns:
+        ``module``, fitted and in eval mode.
+
+    Raises:
+        TypeError: a leaf that is not fittable but holds fittable layers (fit cannot know
+            their order), or episode starts for a chunk that is not a tensor.
+        ValueError: episode starts of the wrong shape or an empty batch (before any layer
+            changes), ``episode_starts`` together with a stream, or a layer's own error
+            (its rank, no time differences, ...); the unfinished layers are then reset.
+
+    Examples:
+        ```python
+        import torch
+        import torch_sfa
+        from torch import nn
+
+        x = torch.randn(8, 400, 6).cumsum(1)  # 8 sequences of a 6-D random walk
+        starts = torch.zeros(8, 400, dtype=torch.bool)
+        starts[:, 200] = True  # a reset in the middle of every sequence
+        stack = nn.Sequential(torch_sfa.SFA(4), torch_sfa.QuadraticExpansion(), torch_sfa.SFA(2))
+        torch_sfa.fit(stack, x, episode_starts=starts)
+        assert stack(x).shape == (8, 400, 2)
+
+        chunks = list(zip(x.chunk(4), starts.chunk(4)))  # (tensor, starts) pairs
+        torch_sfa.fit(stack, lambda: iter(chunks))  # a stream: the same fit
+        ```
     """
     layers = leaves(module)
     _check_leaves(layers)

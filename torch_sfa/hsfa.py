@@ -216,6 +216,44 @@ def hsfa_stack(
     is the dtype of the field SFAs' chunk products ("float32": about half the fit time);
     the top's SFAs use float64 (their inputs are small, and their rank decisions on
     560 quadratic terms need it).
+
+    Args:
+        image_shape: ``(H, W)`` or ``(H, W, C)`` of the frames.
+        seed: seed of the noise layers (the i-th uses seed + i).
+        out_features: the features of the flat top, and of the output.
+        field: level-1 field size in pixels; None: `default_field`.
+        stride: level-1 stride; None: half the field.
+        level_field: field size of the higher levels, in cells of the grid below.
+        level_stride: stride of the higher levels.
+        features: ``(reduce, out)`` per level: the first field SFA's and the second's
+            output count (the last pair repeats for deeper levels).
+        top_grid: levels are added until both sides of the grid are at most this.
+        top_layers: SFA layers in the flat top (the first linear, the others quadratic).
+        degree: the degree of every expansion.
+        input_noise_std: noise on the frames (relative to the RMS pixel std).
+        noise_std: noise before every later switchboard and expansion.
+        top_noise_std: noise in the top; None: ``noise_std``.
+        cutoff: the clip in standard deviations; None or inf: no clip.
+        shared: one projection for all fields of a level (else one per field).
+        channels_first: the frames are ``(C, H, W)`` flattened.
+        matmul_dtype: ``"float32"`` or ``"float64"``, the field SFAs' chunk products.
+
+    Returns:
+        An unfitted `HierarchicalSFA`, ``(..., T, H*W*C)`` -> ``(..., T, out_features)``.
+
+    Raises:
+        torch_sfa.errors.ArgumentError: a bad argument, with owner ``"hsfa_stack"``.
+
+    Examples:
+        ```python
+        import torch
+        import torch_sfa
+
+        plan = torch_sfa.hsfa.hsfa_plan((100, 100))  # what hsfa_stack builds
+        # three levels of fields: 100x100 pixels -> 19x19 -> 9x9 -> 4x4 grids
+        assert [level.out_grid[:2] for level in plan] == [(19, 19), (9, 9), (4, 4)]
+        hsfa = torch_sfa.hsfa_stack((100, 100), seed=0)
+        ```
     """
     owner = "hsfa_stack"
     seed = check_seed(owner, "seed", seed)

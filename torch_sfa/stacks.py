@@ -53,6 +53,34 @@ def sfa_stack(
     the i-th Noise layer uses seed + i (reproducible fits); None uses torch's global RNG.
     Every SFA gives at most ``out_features`` (``clip=True``): fewer where its input has
     lower rank (5x5 images).
+
+    Args:
+        layers: the number of SFA layers (>= 1); all but the first follow an expansion.
+        out_features: the features of every SFA layer (32 in the thesis).
+        noise_std: the noise before every later layer (1% of the RMS std by default).
+        degree: the degree of the expansions.
+        noise_relative: how ``noise_std`` scales (`Noise`'s ``relative``).
+        seed: seed of the noise layers; None: torch's global RNG.
+        input_noise_std: the noise on the raw input (0.5% of its total std by default).
+        input_noise_relative: how ``input_noise_std`` scales.
+
+    Returns:
+        An unfitted ``nn.Sequential`` mapping ``(..., T, D)`` to ``(..., T, out_features)``.
+
+    Raises:
+        torch_sfa.errors.ArgumentError: a bad argument, with owner ``"sfa_stack"`` and the
+            argument's name.
+
+    Examples:
+        ```python
+        import torch
+        import torch_sfa
+
+        stack = torch_sfa.sfa_stack(layers=2, out_features=8, seed=0)
+        x = torch.rand(4, 300, 25).cumsum(1)  # 4 sequences of 300 frames of 5x5 pixels
+        torch_sfa.fit(stack, x)
+        assert stack(x).shape == (4, 300, 8)
+        ```
     """
     owner = "sfa_stack"
     layers = check_int(owner, "layers", layers)
@@ -81,7 +109,11 @@ def sfa_stack(
 
 
 def pca_stack(out_features: int = 32) -> nn.Sequential:
-    """PCA baseline: projection on the (at most out_features) leading principal components."""
+    """PCA baseline: projection on the (at most out_features) leading principal components.
+
+    Returns:
+        An unfitted ``nn.Sequential(PCA(out_features, clip=True))``.
+    """
     out_features = check_int("pca_stack", "out_features", out_features)
     return nn.Sequential(PCA(out_features, clip=True))
 
@@ -99,6 +131,16 @@ def pca_ica_stack(
     32 components of image data need more fixed-point iterations than FastICA's default
     200 (non-Gaussianity is weak in most of them), hence max_iter=1000. ``seed`` draws
     FastICA's start (None: fresh entropy, not reproducible).
+
+    Args:
+        out_features: the components kept by PCA and unmixed by FastICA.
+        fun: FastICA's contrast (``"logcosh"``, ``"tanh"``, ``"pow3"``, ``"cube"``).
+        max_iter: FastICA's most iterations.
+        tol: FastICA's tolerance.
+        seed: seed of FastICA's start.
+
+    Returns:
+        An unfitted ``nn.Sequential(PCA, FastICA)``.
     """
     owner = "pca_ica_stack"
     out_features = check_int(owner, "out_features", out_features)

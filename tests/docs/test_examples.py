@@ -108,3 +108,33 @@ def test_guide_code_blocks_compile():
     assert len(blocks) >= 3
     for name, block in blocks:
         compile(block, name, "exec")
+
+
+def _docstring_examples() -> list[tuple[str, str]]:
+    """The fenced python examples in the docstrings of the package (the API reference's)."""
+    import inspect
+    import pkgutil
+    import re
+
+    import torch_sfa
+
+    found: dict[str, str] = {}
+    for info in pkgutil.walk_packages(torch_sfa.__path__, "torch_sfa."):
+        if info.name.startswith("torch_sfa.envs.gym"):  # need the optional gymnasium
+            continue
+        module = importlib.import_module(info.name)
+        objects = [module, *vars(module).values()]
+        for obj in objects:
+            if getattr(obj, "__module__", info.name) != info.name:
+                continue  # re-exported: checked where it is defined
+            for doc in [inspect.getdoc(obj) or ""]:
+                for i, block in enumerate(re.findall(r"```python\n(.*?)```", doc, re.S)):
+                    name = getattr(obj, "__qualname__", info.name)
+                    found[f"{info.name}:{name}:{i}"] = inspect.cleandoc(block)
+    return sorted(found.items())
+
+
+@pytest.mark.parametrize(("where", "code"), _docstring_examples(), ids=lambda v: v[:60])
+def test_docstring_examples_run(where, code):
+    torch.manual_seed(0)
+    exec(compile(code, where, "exec"), {})

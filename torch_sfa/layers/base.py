@@ -44,7 +44,11 @@ def fitting_mode() -> Iterator[None]:
 
 
 class NotFittedError(ValueError, AttributeError):
-    """Raised when a layer that needs fitting is used before `fit`/`finalize`."""
+    """Raised when a layer that needs fitting is used before `fit`/`finalize`.
+
+    A ValueError and an AttributeError, so ``except ValueError`` catches it as
+    scikit-learn's ``NotFittedError`` is caught.
+    """
 
 
 @dataclass

@@ -39,6 +39,25 @@ class PolynomialExpansion(nn.Module):
     faster than gathering with index tensors at 4096 rows). The result is a transposed
     (non-contiguous) view, which the next SFA consumes without a copy. Below
     ``gather_below`` rows it gathers with cached index tensors instead (faster there).
+
+    Stateless: nothing to fit, differentiable, any leading dims.
+
+    Args:
+        degree: the highest monomial degree d (>= 1).
+
+    Shapes:
+        input ``(..., n)`` float32 or float64; output ``(..., C(n + d, d) - 1)``
+        (`output_size`).
+
+    Examples:
+        ```python
+        import torch
+        import torch_sfa
+
+        x = torch.tensor([[2.0, 3.0]])
+        y = torch_sfa.PolynomialExpansion(2)(x)  # x0, x1, x0x0, x0x1, x1x1
+        assert y.tolist() == [[2, 3, 4, 6, 9]]
+        ```
     """
 
     #: below this many rows, forward gathers with index tensors instead: for small batches
@@ -92,7 +111,11 @@ class PolynomialExpansion(nn.Module):
 
 
 class QuadraticExpansion(PolynomialExpansion):
-    """PolynomialExpansion(degree=2): linear terms, then x_i*x_j for i <= j."""
+    """PolynomialExpansion(degree=2): linear terms, then x_i*x_j for i <= j.
+
+    ``(..., n)`` -> ``(..., n + n (n + 1) / 2)``: 32 features become 560. MDP's
+    ``QuadraticExpansionNode``.
+    """
 
     def __init__(self) -> None:
         super().__init__(degree=2)

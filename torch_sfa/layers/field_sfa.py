@@ -65,6 +65,35 @@ class FieldSFA(SFA):
     Takes SFA's arguments and ``shared``. Buffers: ``mean`` (P, D), ``projection``
     (P, D, K) (shared: (D, K)), ``delta`` (P, K) ascending per field (shared: (K,)),
     ``rank_deficit`` (P,) (shared: ()).
+
+    Args:
+        out_features: K, the outputs per field (the same for all fields).
+        clip: make ``out_features`` an upper bound: at most the smallest usable rank over
+            the fields.
+        rank_tol: relative eigenvalue threshold, per field.
+        matmul_dtype: dtype of the per-chunk products (float64 or float32).
+        shared: one projection for all fields (fitted on the within-field statistics)
+            instead of one per field.
+
+    Shapes:
+        input ``(..., P, T, D)``; output ``(..., P, T, K)``. The number of fields P is
+        fixed by the first chunk.
+
+    Examples:
+        ```python
+        import torch
+        import torch_sfa
+        from torch import nn
+
+        stack = nn.Sequential(
+            torch_sfa.Switchboard((10, 10), field=5, stride=5),  # 4 fields of 25 pixels
+            torch_sfa.FieldSFA(3, shared=True),
+            torch_sfa.JoinFields(),  # (..., T, 4 * 3)
+        )
+        x = torch.rand(2, 300, 100).cumsum(1)  # slowly drifting pixels
+        torch_sfa.fit(stack, x)
+        assert stack(x).shape == (2, 300, 12)
+        ```
     """
 
     _fitted = ("mean", "projection", "delta", "rank_deficit")

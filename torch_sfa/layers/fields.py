@@ -71,6 +71,28 @@ class Switchboard(nn.Module):
     Stateless and differentiable (strided views and one copy). ``out_grid`` is the (rows,
     cols) grid of fields, ``field_features`` the width of one field. Episode starts
     ``(..., T)`` become ``(..., P, T)`` (`transform_starts`, used by `torch_sfa.fit`).
+
+    Args:
+        in_grid: ``(H, W)`` or ``(H, W, C)`` of the flattened input.
+        field: the field size, an int or ``(fh, fw)``; at most the grid.
+        stride: the largest spacing between fields, an int or a pair; None: ``field``
+            (no overlap). Where the fields do not tile the grid at exactly this stride they
+            are spread evenly, so that every cell is covered (`field_offsets`).
+        channels_first: read the input as ``(C, H, W)`` flattened.
+
+    Raises:
+        torch_sfa.errors.ArgumentError: a bad grid, field or stride (a field larger than
+            the grid, ...).
+
+    Examples:
+        ```python
+        import torch
+        import torch_sfa
+
+        sb = torch_sfa.Switchboard((10, 10), field=4, stride=2)
+        x = torch.rand(3, 50, 100)  # 3 sequences of 50 frames of 10x10
+        assert sb(x).shape == (3, 16, 50, 16)  # 4 x 4 fields of 4x4 pixels
+        ```
     """
 
     def __init__(
@@ -204,7 +226,11 @@ class Switchboard(nn.Module):
 
 class JoinFields(nn.Module):
     """``(..., P, T, K)`` -> ``(..., T, P*K)``: the fields' outputs as one feature vector,
-    field-major (the grid (rows, cols, K) of the next `Switchboard`). Stateless."""
+    field-major (the grid (rows, cols, K) of the next `Switchboard`). Stateless.
+
+    Raises:
+        ValueError: input with fewer than 3 dims.
+    """
 
     def forward(self, x: Tensor) -> Tensor:
         name = type(self).__name__

@@ -36,6 +36,24 @@ class FastICA(ProjectionLayer):
     converge (``converged`` / ``n_iter`` tell). Outputs have unit variance; sign: each
     column's largest-magnitude projection coefficient is positive. ``seed=None`` draws the
     start from fresh entropy (not reproducible).
+
+    Args:
+        out_features: K, the number of independent components; None keeps every usable
+            direction.
+        fun: the contrast: ``"logcosh"`` or ``"tanh"`` (the same), ``"pow3"`` or
+            ``"cube"`` (the same).
+        max_iter: the most fixed-point iterations.
+        tol: the convergence tolerance on the change of the unmixing matrix.
+        seed: seed of the random orthogonal start.
+        clip: make ``out_features`` an upper bound instead of an error.
+        rank_tol: relative eigenvalue threshold of the whitening.
+
+    Shapes:
+        input ``(..., D)``; output ``(..., K)``. Buffers: ``mean`` (D,), ``projection``
+        (D, K), ``n_iter`` ().
+
+    Warns:
+        RuntimeWarning: when ``max_iter`` iterations did not converge.
     """
 
     _stats: ICAStats | None

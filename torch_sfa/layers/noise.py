@@ -40,6 +40,20 @@ class Noise(nn.Module):
     of ``"none"`` and ``"feature"``. Randomness: an explicit ``generator`` (it must live on
     the data's device), or ``seed`` (a generator per device, created lazily and seeded with
     ``seed``), or torch's global RNG when both are None.
+
+    Args:
+        std: the noise's standard deviation (absolute, or relative to the input's spread).
+        relative: ``"none"``, ``"feature"`` or ``"total"`` (or False / True).
+        seed: seed of the layer's own generators; `torch_sfa.fit` reseeds them at the
+            start of every fit (`reseed`), so a seeded stack refits identically.
+        generator: an explicit ``torch.Generator`` (not together with ``seed``).
+
+    Shapes:
+        any ``(..., D)`` in, the same out.
+
+    Raises:
+        torch_sfa.errors.ArgumentError: a negative ``std``, an unknown ``relative``, or
+            both ``seed`` and ``generator``.
     """
 
     def __init__(

@@ -57,6 +57,39 @@ class SFA(ProjectionLayer):
 
     Buffers: ``mean`` (D,), ``projection`` (D, K), ``delta`` (K,), ``rank_deficit`` ().
     Forward is ``(x - mean) @ projection`` in the input's dtype, over any leading dims.
+
+    Args:
+        out_features: K, the number of slow features kept (slowest first); None keeps every
+            usable direction.
+        clip: make ``out_features`` an upper bound instead of an error when the usable rank
+            of the input is smaller.
+        rank_tol: directions whose eigenvalue of the input's correlation matrix is at most
+            ``rank_tol`` times the largest are dropped (raised to 1e-6 with float32
+            products, see `solve_tol`).
+        matmul_dtype: dtype of the per-chunk products, ``torch.float64`` or
+            ``torch.float32``; their sums are float64 either way.
+
+    Shapes:
+        input ``(..., T, D)`` to fit (T >= 2 per chunk) and ``(..., D)`` to forward;
+        output ``(..., K)``.
+
+    Raises:
+        torch_sfa.errors.ArgumentError: a bad constructor argument (a ValueError).
+        ValueError: at ``finalize``: ``out_features`` above the usable rank (without
+            ``clip``), or no time differences at all (every step an episode start).
+        NotFittedError: forward before the layer is fitted.
+
+    Examples:
+        ```python
+        import torch
+        import torch_sfa
+
+        t = torch.linspace(0, 20, 2000, dtype=torch.float64)[:, None]
+        x = torch.cat([torch.sin(t) + torch.sin(30 * t), torch.sin(30 * t)], -1)  # (T, 2)
+        sfa = torch_sfa.SFA(1).fit(x)  # closed form; returns the layer
+        y = sfa(x)  # (T, 1): sin(t), up to scale, with unit variance
+        assert abs(torch.corrcoef(torch.cat([y, torch.sin(t)], -1).T)[0, 1]) > 0.99
+        ```
     """
 
     _fitted = ("mean", "projection", "delta")

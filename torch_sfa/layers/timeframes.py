@@ -18,6 +18,20 @@ class TimeFrames(nn.Module):
     ``(frames-1)*gap + 1``) raises ValueError: keep a rolling window of recent
     observations yourself (or let the environment render time frames).
     `transform_starts` maps episode starts onto the output time axis for `torch_sfa.fit`.
+
+    Args:
+        frames: the number of samples concatenated (>= 1).
+        gap: the time steps between them (>= 1).
+
+    Examples:
+        ```python
+        import torch
+        import torch_sfa
+
+        x = torch.arange(5.0)[:, None]  # (T=5, D=1)
+        y = torch_sfa.TimeFrames(2)(x)  # (T - 1, 2): each step with its predecessor
+        assert y.tolist() == [[0, 1], [1, 2], [2, 3], [3, 4]]
+        ```
     """
 
     def __init__(self, frames: int = 2, gap: int = 1) -> None:

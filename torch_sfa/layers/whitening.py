@@ -68,6 +68,18 @@ class Whitening(_CovarianceLayer):
     largest are dropped; see `whitener`), so it does not depend on the units of any input
     column; constant columns get exact zero coefficients. Sign: each column's
     largest-magnitude eigenvector coefficient is positive.
+
+    Args:
+        out_features: K, the number of components kept; None keeps every usable one.
+        clip: make ``out_features`` an upper bound instead of an error.
+        rank_tol: relative eigenvalue threshold on the correlation matrix.
+        matmul_dtype: dtype of the per-chunk products (float64 or float32).
+
+    Shapes:
+        input ``(..., D)`` (any number of samples: no time axis needed); output
+        ``(..., K)``, zero mean and identity covariance (ddof=0) on the fitting data.
+        Buffers: ``mean`` (D,), ``projection`` (D, K), ``explained_variance`` (K,)
+        descending, ``rank_deficit`` ().
     """
 
     def _projection(self, vecs: Tensor, vals: Tensor) -> Tensor:
@@ -78,7 +90,8 @@ class PCA(_CovarianceLayer):
     """Projection on the leading principal components, variance kept (not scaled).
 
     ``explained_variance`` (K,) is descending; ``projection`` has orthonormal columns,
-    each with its largest-magnitude coefficient positive.
+    each with its largest-magnitude coefficient positive. Takes the arguments of
+    `Whitening`; output ``(..., K)`` with zero mean and variances ``explained_variance``.
     """
 
     def _projection(self, vecs: Tensor, vals: Tensor) -> Tensor:
