@@ -25,7 +25,14 @@ class DiscreteActions:
     ``DiscreteActions((3, 0, 2))`` is ALE Pong's down / no-op / up: ``a < -1/3`` is LEFT
     (3, the paddle goes down), ``a > 1/3`` RIGHT (2, up), the middle third NOOP. A
     persistent random walk on ``a`` (``RandomWalk``) is then a random action held for
-    several steps, and a linear policy's sign and size pick the move."""
+    several steps, and a linear policy's sign and size pick the move.
+
+    Args:
+        actions: the env's discrete action indices, from the bin of -1 to the bin of +1.
+
+    Raises:
+        torch_sfa.errors.ArgumentError: no actions, or one that is not an index >= 0.
+    """
 
     def __init__(self, actions: Sequence[int]) -> None:
         values = tuple(actions)
@@ -54,7 +61,13 @@ class DiscreteActions:
 
 
 class BoxActions:
-    """``a`` in ``[-1, 1]`` -> ``low + (a + 1) / 2 * (high - low)`` for a Box of one value."""
+    """``a`` in ``[-1, 1]`` -> ``low + (a + 1) / 2 * (high - low)`` for a Box of one value.
+
+    Args:
+        low: the action for ``a = -1``.
+        high: the action for ``a = 1`` (finite, above ``low``).
+        shape: the Box's shape (one value).
+    """
 
     def __init__(self, low: float, high: float, shape: tuple[int, ...] = (1,)) -> None:
         if not (np.isfinite(low) and np.isfinite(high) and low < high):

@@ -141,7 +141,13 @@ def make(params: AlePongParams, num_envs: int, **options: Any) -> Any:
 
 def AlePong(num_envs: int, params: AlePongParams | None = None, **kwargs: Any) -> Any:
     """``num_envs`` ALE Pong envs; keywords are ``AlePongParams`` fields or env options
-    (``make_env("ale_pong", ...)``)."""
+    (``make_env("ale_pong", ...)``).
+
+    Returns:
+        A `GymnasiumEnv` of the playfield (``task=ale_pong``): the RAM driving force
+        ``ball_x``, ``ball_y``, ``paddle_y``, ``opponent_y``, ``ball_in_play``, actions
+        down / no-op / up. Needs the ``atari`` extra.
+    """
     from .registry import make_env
 
     return make_env(ALE_PONG, num_envs, params, **kwargs)

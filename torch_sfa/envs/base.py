@@ -48,6 +48,34 @@ class VectorEnv:
     buffers instead of fresh tensors (large fresh tensors cost page faults, about as much
     as the drawing): a returned ``obs`` then stays valid only for the next two steps, so
     copy it to keep it (``collect`` does).
+
+    Args:
+        dynamics: the task (`Dynamics`, e.g. ``PONG``).
+        params: an instance of ``dynamics.params_type``, or None for its defaults.
+        num_envs: B, the number of environments.
+        time_frame: observe the current and the previous frame, ``(B, 2, H, W)``.
+        device: where the state and the frames live (default CPU).
+        seed: seed of the env's generator (episode starts, ball directions, ...).
+        dtype: the observations' dtype (float32, float64, float16 or bfloat16).
+        reuse_buffers: render into a ring of three frame buffers (see above).
+        final_obs: put ``final_obs`` / ``final_driving_force`` into ``info``.
+
+    Raises:
+        torch_sfa.errors.ArgumentError: a bad option (``num_envs``, ``dtype``, ...), naming
+            it.
+        TypeError: ``dynamics`` is not a `Dynamics`.
+
+    Examples:
+        ```python
+        import torch
+        from torch_sfa.envs import Pong
+
+        env = Pong(4, image_size=10, seed=0)  # a VectorEnv of the PONG dynamics
+        obs, info = env.reset()
+        assert obs.shape == (4, 10, 10) and bool(info["episode_starts"].all())
+        obs, reward, terminated, truncated, info = env.step(torch.zeros(4))
+        assert env.driving_force.shape == (4, 5)  # ball_x, ball_y, dir_x, dir_y, paddle_y
+        ```
     """
 
     def __init__(
@@ -152,6 +180,16 @@ class VectorEnv:
         returned ``obs`` is already the first frame of the next episode and
         ``info["episode_starts"]`` is True; ``reward``/``terminated``/``truncated``
         belong to the step that ended it.
+
+        Returns:
+            ``(obs, reward, terminated, truncated, info)``: obs ``(B, *observation_shape)``,
+            reward ``(B,)``, terminated and truncated ``(B,)`` bool, and ``info`` with
+            ``episode_starts`` (and ``final_obs``, ``_final_obs``,
+            ``final_driving_force`` on a step where an episode ended).
+
+        Raises:
+            RuntimeError: before the first ``reset``.
+            torch_sfa.errors.ArgumentError: an action or mask of the wrong shape or dtype.
         """
         self._require_reset()
         owner = f"{self.name}.step"

@@ -33,6 +33,12 @@ class RandomWalk:
     cart is pushed steadily one way or jerked back, which tips the pole over the
     full range of angles. The noise term adds all the small, fast transitions.
     It holds its own generator, so it does not disturb the environment's.
+
+    Args:
+        rate: how fast the action follows its target, in (0, 1].
+        noise: the std of the Gaussian term.
+        retarget_prob: the per-step probability of a new target, in [0, 1].
+        seed: seed of the walk's generator.
     """
 
     def __init__(
@@ -103,6 +109,25 @@ def collect(
 
     ``policy=None`` uses ``RandomWalk(seed=...)``, seeded from ``seed`` (``seed + 1``)
     so that a seeded collection repeats exactly.
+
+    Args:
+        env: a `VectorEnv` or a `GymnasiumEnv` of B environments.
+        steps: T, the steps recorded per environment.
+        policy: ``policy(obs, env) -> (B,)`` actions in [-1, 1]; None: a `RandomWalk`.
+        seed: seeds the env's reset and the default walk; None is not reproducible.
+
+    Returns:
+        A `Collected` of ``(B, T, ...)`` tensors on the env's device.
+
+    Examples:
+        ```python
+        from torch_sfa.envs import Pong, collect
+
+        data = collect(Pong(8, image_size=10), 200, seed=0)
+        assert data.frames.shape == (8, 200, 100)  # (B, T, H*W)
+        assert data.driving_force.shape == (8, 200, 5)
+        assert bool(data.episode_starts[:, 0].all())  # every sequence starts an episode
+        ```
     """
     check_int("collect", "steps", steps, 1)
     if policy is None:

@@ -70,20 +70,45 @@ class GymnasiumEnv:
     """``num_envs`` copies of a Gymnasium env (an id for ``gymnasium.make``, or a factory
     called with ``env_kwargs``), stepped as one vector env; see the module docstring.
 
-    - ``driving_force(env.unwrapped) -> F floats`` with ``driving_force_names``: the state a
-      slow feature should find (ALE: from the console's RAM, ``ale_pong.py``).
-    - ``actions``: a ``DiscreteActions`` / ``BoxActions`` (None: ``default_action_map``).
-    - ``wrappers``: applied first, in order (e.g. ``AddRenderObservation`` for an env
-      whose images are its render).
-    - ``frame_skip``, ``max_pool``: agent steps of ``frame_skip`` env steps, the frame the
-      max of the last two (the standard Atari preprocessing; set the env's own frame skip
-      to 1 then). Sticky actions are the env's (ALE: ``repeat_action_probability``).
-    - ``max_steps``: agent steps per episode (truncation), None: the env's own limit.
-    - ``vectorization``: "sync" (``SyncVectorEnv``, one process) or "async" (worker
-      processes: then the factory and ``driving_force`` must be picklable).
-    - ``seed``: the first ``reset()`` seeds env i with ``seed + i`` (Gymnasium's rule);
-      ``reset(seed)`` reseeds. ``dtype``, ``device``, ``time_frame``, ``reuse_buffers``,
-      ``final_obs``: as ``VectorEnv`` (half precision is computed in float32, then cast).
+    It has the API of `VectorEnv` (``reset``, ``step(action, active)``,
+    ``driving_force``, ``observation_shape``, ...) plus ``close()``; observations are
+    ``(B, H, W)`` floats in [0, 1] (``(B, H, W, 3)`` with ``grayscale=False``). Needs the
+    ``atari`` extra (Gymnasium; ``ale-py`` for the ALE ids).
+
+    Args:
+        env: a Gymnasium id (``"ALE/Pong-v5"``) or a factory returning one env.
+        num_envs: B.
+        env_kwargs: keywords for ``gymnasium.make`` or the factory.
+        wrappers: Gymnasium wrappers applied first, in order (e.g.
+            ``AddRenderObservation`` for an env whose images are its render).
+        driving_force: ``driving_force(env.unwrapped) -> F floats``: the state a slow
+            feature should find (ALE: from the console's RAM, ``ale_pong.py``).
+        driving_force_names: the F names (only with ``driving_force``).
+        actions: a `DiscreteActions` / `BoxActions` (None: ``default_action_map``).
+        grayscale: convert colour frames by ITU-R 601 luma.
+        crop: ``(top, left, height, width)`` in the env's pixels, before the resize.
+        resize: ``(height, width)`` of the frames, antialiased.
+        resize_mode: ``"bilinear"`` (antialiased, as torchvision and Pillow) or ``"area"``
+            (pixel-area averages, OpenCV's ``INTER_AREA``).
+        frame_skip: env steps per agent step.
+        max_pool: the frame is the max of the last two of the skipped steps (with
+            ``frame_skip``: the standard Atari preprocessing; set the env's own frame skip
+            to 1 then). Sticky actions are the env's (ALE: ``repeat_action_probability``).
+        max_steps: agent steps per episode (truncation); None: the env's own limit.
+        vectorization: ``"sync"`` (``SyncVectorEnv``, one process) or ``"async"`` (worker
+            processes: then the factory and ``driving_force`` must be picklable).
+        name: the display name in messages (default: the id).
+        time_frame: as `VectorEnv`.
+        device: where the frames go.
+        seed: the first ``reset()`` seeds env i with ``seed + i`` (Gymnasium's rule);
+            ``reset(seed)`` reseeds.
+        dtype: the observations' dtype (half precision is computed in float32, then cast).
+        reuse_buffers: as `VectorEnv`.
+        final_obs: as `VectorEnv`.
+
+    Raises:
+        ImportError: Gymnasium is not installed (the message names the extra).
+        torch_sfa.errors.ArgumentError: a bad option, naming it.
     """
 
     def __init__(

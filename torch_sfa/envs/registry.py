@@ -56,6 +56,19 @@ def make_env(task: str | Task, num_envs: int, params: Any = None, **kwargs: Any)
     ``device``, ``seed``, ``dtype``, ``reuse_buffers``, ``final_obs``) go by keyword. Bad
     values raise ``ArgumentError`` naming the field (``image_size``) or option (``num_envs``).
     ``make_env("pong", 8, image_size=20, seed=0)`` equals ``Pong(8, 20, seed=0)``.
+
+    Args:
+        task: ``"pong"``, ``"cartpole"``, ``"ale_pong"`` (`task_names`), a `Dynamics` or a
+            `GymTask`.
+        num_envs: B.
+        params: the task's params dataclass instance, or None.
+        **kwargs: params fields and env options.
+
+    Returns:
+        A `VectorEnv` (a `Dynamics` task) or a `GymnasiumEnv` (a `GymTask`).
+
+    Raises:
+        torch_sfa.errors.ArgumentError: an unknown task name, or a bad field or option.
     """
     found = get_dynamics(task)
     if isinstance(found, Dynamics):

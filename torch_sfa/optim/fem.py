@@ -55,7 +55,21 @@ PYBRAIN = dict(window=50, forget=0.1, cov_forget=0.1, top_fraction=0.5, inflatio
 
 
 class FEMState(NamedTuple):
-    """State of a batch of FEM searches; all fields are tensors."""
+    """State of a batch of FEM searches; all fields are tensors.
+
+    Attributes:
+        center: ``(..., d)`` the means of the search distributions.
+        cov: ``(..., d, d)`` their covariances (diagonal mode: only the diagonal is nonzero).
+        window: ``(..., N)`` the last N fitnesses, a ring buffer.
+        count: ``()`` int64 fitnesses told so far (the window holds min(count, N)).
+        forget: ``()`` the mean's learning rate.
+        cov_forget: ``()`` the covariance's learning rate.
+        top_fraction: ``()`` the share of the window with positive utility.
+        inflation: ``()`` the factor on the rank-one covariance term.
+        warmup: ``()`` int64: no update before this many fitnesses were told.
+        min_std: ``()`` the lower bound on the RMS std (0: none).
+        diagonal: ``()`` bool, diagonal mode.
+    """
 
     center: Tensor  # (..., d)
     cov: Tensor  # (..., d, d); diagonal mode: only the diagonal is nonzero
@@ -91,6 +105,28 @@ def fem_init(
     collect before the first update (ranking needs 2; PyBrain waits for a full window).
     ``min_std`` bounds the RMS standard deviation sqrt(trace(Sigma) / d) from below
     (useful for noisy RL fitness; off by default). The state has the center's dtype.
+
+    Args:
+        center: ``(..., d)``: leading dims are independent searches.
+        cov: the start covariance, ``(d, d)`` / ``(..., d, d)`` or variances ``(d,)`` /
+            ``(..., d)``.
+        std: the start std, a scalar or ``(..., d)`` (instead of ``cov``).
+        window: N, the fitnesses each sample is ranked against.
+        forget: the mean's learning rate.
+        cov_forget: the covariance's learning rate (None: ``forget``).
+        top_fraction: the share of the window that gets positive utility.
+        inflation: the factor on the rank-one covariance update.
+        warmup: fitnesses told before the first update.
+        diagonal: keep only the variances.
+        min_std: a lower bound on the RMS std; None: none.
+
+    Returns:
+        A `FEMState`.
+
+    Raises:
+        torch_sfa.errors.ArgumentError: a bad setting, naming it.
+        ValueError: a center that is not finite ``(..., d)``, both ``cov`` and ``std``, or a
+            covariance of the wrong shape or not positive definite.
     """
     name = "fem_init"
     center = torch.as_tensor(center)
@@ -254,6 +290,32 @@ class FEM(SearchOptimizer):
     ``center`` (R, d) is R independent searches, (d,) one. The state is kept in float64
     (samples come back in the center's dtype); the generator is part of ``state_dict`` so a
     resumed run continues exactly.
+
+    Args:
+        center: the start, ``(R, d)`` or ``(d,)``.
+        std: the isotropic start std, a scalar or ``(d,)`` / ``(R, d)``.
+        seed: seed of the sampling generator.
+        **settings (Any): `fem_init`'s keywords (``window``, ``forget``, ``cov_forget``,
+            ``top_fraction``, ``inflation``, ``warmup``, ``diagonal``, ``min_std``; or
+            ``cov`` instead of ``std``); defaults in `DEFAULTS`.
+
+    Raises:
+        torch_sfa.errors.ArgumentError: a bad setting (std 0, -1 or inf, ...), naming it.
+
+    Examples:
+        ```python
+        import torch
+        from torch_sfa.optim import FEM
+
+        def fitness(x):  # any function of (..., d) points; higher is better
+            return -(x - 2).square().sum(-1)
+
+        opt = FEM(torch.zeros(3, 4), std=1.0, seed=0)  # 3 searches in 4-D
+        for _ in range(2000):
+            samples = opt.ask(1)  # (3, 1, 4)
+            opt.tell(samples, fitness(samples))  # (3, 1)
+        assert bool((fitness(opt.center) > -1e-3).all())
+        ```
     """
 
     state_type = FEMState

@@ -29,7 +29,16 @@ __all__ = ["HCState", "hc_init", "hc_ask", "hc_tell", "HillClimber"]
 
 
 class HCState(NamedTuple):
-    """State of a batch of hill climbers; all fields are tensors."""
+    """State of a batch of hill climbers; all fields are tensors.
+
+    Attributes:
+        center: ``(..., d)`` the current solution.
+        fitness: ``(...)`` its fitness (-inf: not evaluated yet).
+        std: ``()`` the mutation std.
+        temperature: ``()`` the Metropolis temperature (0: pure hill climbing).
+        count: ``()`` int64 evaluations told.
+        accepted_worse: ``(...)`` int64 worse challengers accepted so far.
+    """
 
     center: Tensor  # (..., d) current solution
     fitness: Tensor  # (...) its fitness (-inf: not evaluated yet)
@@ -42,7 +51,17 @@ class HCState(NamedTuple):
 def hc_init(
     center: Tensor, std: float = 0.1, *, temperature: float = 0.0, fitness: Tensor | None = None
 ) -> HCState:
-    """Start hill climbers at ``center`` (..., d), optionally with its known ``fitness``."""
+    """Start hill climbers at ``center`` (..., d), optionally with its known ``fitness``.
+
+    Args:
+        center: ``(..., d)``: leading dims are independent climbers.
+        std: the mutation std (finite, > 0).
+        temperature: the Metropolis temperature (finite, >= 0).
+        fitness: the center's fitness, broadcast to the leading dims; None: -inf.
+
+    Returns:
+        An `HCState` in the center's dtype and device.
+    """
     center = torch.as_tensor(center)
     if not center.is_floating_point():
         center = center.to(torch.get_default_dtype())
@@ -107,7 +126,19 @@ def hc_tell(
 
 
 class HillClimber(SearchOptimizer):
-    """Stateful hill climber with the same ask/tell/center/state_dict shape as ``FEM``."""
+    """Stateful hill climber with the same ask/tell/center/state_dict shape as ``FEM``.
+
+    Args:
+        center: the start, ``(R, d)`` or ``(d,)``; it is not evaluated, so the first
+            challenger always replaces it.
+        std: the mutation std.
+        temperature: the Metropolis temperature; 0 never accepts a worse challenger.
+        seed: seed of the mutations and acceptance draws.
+
+    Raises:
+        torch_sfa.errors.ArgumentError: std not finite and > 0, or temperature not finite
+            and >= 0.
+    """
 
     state_type = HCState
 

@@ -11,6 +11,24 @@ class LinearPolicy:
     """action = w . features (+ b); parameters are passed in, one vector per episode.
 
     The parameter layout is ``[w_1 .. w_k, b]`` (``num_params = k + bias``).
+
+    Args:
+        in_features: k, the features the policy reads.
+        bias: add the bias term b.
+
+    Raises:
+        ValueError: ``in_features`` is not an int >= 1.
+
+    Examples:
+        ```python
+        import torch
+        from torch_sfa.rl import LinearPolicy
+
+        policy = LinearPolicy(3)  # num_params == 4
+        params = torch.tensor([[1.0, 0.0, -1.0, 0.5]])  # (N, 4): one vector per episode
+        features = torch.tensor([[0.2, 9.0, 0.1]])  # (N, 3)
+        assert torch.allclose(policy(params, features), torch.tensor([0.6]))
+        ```
     """
 
     def __init__(self, in_features: int, bias: bool = True) -> None:

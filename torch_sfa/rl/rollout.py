@@ -14,6 +14,14 @@ __all__ = ["RolloutResult", "rollout"]
 
 
 class RolloutResult(NamedTuple):
+    """What `rollout` returns.
+
+    Attributes:
+        returns: ``(R, P)`` total reward of each episode (thesis eq. 2.5).
+        lengths: ``(R, P)`` int64 steps taken in each episode.
+        steps: ``env.step`` calls made (= the max of ``lengths``).
+    """
+
     returns: Tensor  # (R, P) total reward of each episode (thesis eq. 2.5)
     lengths: Tensor  # (R, P) int64 steps taken in each episode
     steps: int  # env.step calls made (= max of lengths)
@@ -40,6 +48,36 @@ def rollout(
     env's ``active`` mask and drop out of the feature and policy computation (the env steps
     only the active ones), so a generation costs what its episodes cost; reward counts only
     while active; stops when all are done or after ``max_steps``.
+
+    Args:
+        env: a vector env (`VectorEnv`, `GymnasiumEnv`) with ``num_envs == R * P``.
+        features: maps ``(N, D)`` observations (or ``(N, F)`` driving force) to
+            ``(N, k)``, e.g. a fitted SFA stack; None: the identity.
+        params: ``(R, P, n)`` policy parameters, one vector per episode.
+        max_steps: the most steps per episode.
+        policy: ``policy(params (M, n), features (M, k)) -> (M,)`` actions; None: a
+            `LinearPolicy`.
+        source: ``"frames"`` or ``"driving_force"``, what ``features`` reads.
+        seed: the env's reset seed.
+
+    Returns:
+        A `RolloutResult`.
+
+    Raises:
+        ValueError: params not ``(R, P, n)``, ``env.num_envs != R * P``, an unknown
+            ``source`` or ``max_steps < 1``.
+
+    Examples:
+        ```python
+        import torch
+        from torch_sfa.envs import Pong
+        from torch_sfa.rl import rollout
+
+        env = Pong(2 * 3, image_size=5, seed=0)  # R=2 searches x P=3 samples
+        params = torch.randn(2, 3, 5 + 1)  # a linear policy on the 5-D driving force
+        result = rollout(env, None, params, max_steps=100, source="driving_force", seed=0)
+        assert result.returns.shape == (2, 3)
+        ```
     """
     if params.ndim != 3:
         raise ValueError(f"rollout: params must have shape (R, P, n), got {tuple(params.shape)}")
