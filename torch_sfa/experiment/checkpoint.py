@@ -91,7 +91,16 @@ def _write_atomic(path: Path, write: Any) -> None:
 
 
 def save(output_dir: Path, payload: dict[str, Any]) -> Path:
-    """Write ``checkpoint.pt`` (with the RNG states) and its JSON sidecar atomically."""
+    """Write ``checkpoint.pt`` (with the RNG states) and its JSON sidecar atomically.
+
+    Args:
+        output_dir: the run dir.
+        payload: tensors and plain values: ``config``, ``pipeline``, ``analysis``,
+            ``rl`` (with ``rl["history"]["generation"]``).
+
+    Returns:
+        The path of ``checkpoint.pt``.
+    """
     payload = {"version": VERSION, "rng": rng_state(), **payload}
     path = output_dir / FILENAME
     sidecar = {
@@ -119,6 +128,17 @@ def load(path: Path) -> dict[str, Any]:
 
     RNG states stay CPU byte tensors (no map_location to the device here). A truncated,
     corrupt, empty or foreign file raises one ``ConfigError`` naming it.
+
+    Args:
+        path: the ``checkpoint.pt``.
+
+    Returns:
+        The checkpoint: ``version``, ``config``, ``pipeline``, ``analysis``, ``rl``,
+        ``rng``.
+
+    Raises:
+        torch_sfa.errors.ConfigError: the file cannot be read as a checkpoint of this
+            version (key ``resume``).
     """
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)

@@ -58,12 +58,34 @@ def run(cfg: DictConfig) -> dict[str, Any]:
 
     A run stopped by ``rl.stop_after_episodes`` returns ``{"interrupted": True, ...}`` after
     writing its checkpoint; ``resume=true`` continues it.
+
+    Args:
+        cfg: the composed config (``conf/config.yaml`` and overrides; what ``train.py``
+            gets from Hydra). Outside Hydra set ``paths.output_dir``.
+
+    Returns:
+        The metrics: ``final_reward``, ``last500_reward``, ``reward_curve``,
+        ``correlation``, ``eta_features``, ``k``, timings, ... (metrics.json's keys).
+
+    Raises:
+        torch_sfa.errors.ConfigError: a bad config value, an unknown key, an unreadable
+            checkpoint or a run dir in use by another job, naming the dotted key.
+        torch_sfa.experiment.run_dir.Preempted: on SIGTERM, after the checkpoint
+            (``train.py`` exits with 143).
     """
     return run_experiment(build(cfg))
 
 
 def run_experiment(exp: Experiment) -> dict[str, Any]:
-    """Run a built ``Experiment`` (see ``run``)."""
+    """Run a built ``Experiment`` (see ``run``): lock the run dir, resume if asked, the SFA
+    phase, the RL phase, then the outputs (TensorBoard, metrics.json, checkpoint, PNGs).
+
+    Args:
+        exp: the typed experiment from `build`.
+
+    Returns:
+        The metrics, as `run`.
+    """
     out = exp.output_dir
     with run_dir.locked(out), run_dir.on_signals():
         try:

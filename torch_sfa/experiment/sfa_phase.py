@@ -41,7 +41,14 @@ CONSTANT_VAR = 1e-10  # a column whose variance is below this carries no informa
 
 @dataclass
 class Data:
-    """One random-walk data set: what the stack reads, plus frames and driving force."""
+    """One random-walk data set: what the stack reads, plus frames and driving force.
+
+    Attributes:
+        inputs: ``(B, T, D)`` frames or ``(B, T, F)`` driving force, as the source says.
+        frames: ``(B, T, prod(observation_shape))``.
+        driving_force: ``(B, T, F)``.
+        starts: ``(B, T)`` bool episode starts.
+    """
 
     inputs: Tensor  # (B, T, D) frames or (B, T, F) driving force, as the source says
     frames: Tensor  # (B, T, prod(observation_shape))
@@ -63,7 +70,23 @@ def collect_walk_data(
 ) -> Data:
     """``frames`` random-walk frames in total from ``envs`` environments of ``task`` (an
     ``experiment.build.Task``), seeded by ``derive_seed(seed, tag)``; ``stepping()`` is the
-    context the environments are stepped in (e.g. a thread limit)."""
+    context the environments are stepped in (e.g. a thread limit).
+
+    Args:
+        task: the experiment's task (``Experiment.task``): ``make_env`` and ``walk``.
+        frames: total frames over all environments (each runs ``frames // envs`` steps).
+        envs: B, the environments (independent sequences).
+        seed: the run's seed; the data's own is derived from it and ``tag``.
+        device: where the environments run and the data live.
+        source: ``"frames"`` or ``"driving_force"``, what ``Data.inputs`` holds.
+        tag: names the data set (``"collect"`` for training, ``"analysis"`` for the
+            fresh frames), so that each gets its own seed.
+        progress: show a tqdm bar.
+        stepping: a context manager factory the stepping runs in.
+
+    Returns:
+        The `Data`, float32.
+    """
     from torch_sfa.envs import collect
 
     steps = frames // envs
@@ -137,7 +160,24 @@ def select(eta: Tensor, nonconst: Tensor, k: int, how: str) -> Tensor:
 @dataclass
 class SfaAnalysis:
     """What the SFA phase measured (tensors on the CPU). ``to_json()`` is metrics.json's part,
-    ``state_dict()`` the checkpoint's (tensors and plain values only)."""
+    ``state_dict()`` the checkpoint's (tensors and plain values only).
+
+    Attributes:
+        eta_pixels: ``(D,)`` eta of every pixel of the training frames (0: constant).
+        eta_inputs: ``(D,)`` eta of every stack input (pixels or driving force).
+        input_nonconst: ``(D,)`` bool, the non-constant inputs.
+        eta_input_min: the eta of the slowest non-constant input.
+        eta_features: ``(M,)`` eta of every output feature, in output order.
+        eta_driving_force: eta of each driving-force component, by name.
+        num_features: M.
+        k: the number of policy features.
+        selected: the k policy features (output indices).
+        correlation: ``{name: {"feature": i, "corr": r}}``, the best output per component
+            on the fresh data.
+        sample_frames: ``(n, D)`` the first training frames, for TensorBoard (a copy).
+        frames_collected: the training frames.
+        fit_seconds: the fit's wall time.
+    """
 
     eta_pixels: Tensor  # (D,) eta of every pixel of the training frames (0: constant)
     eta_inputs: Tensor  # (D,) eta of every stack input (pixels or driving force)
@@ -185,7 +225,16 @@ def _outputs(stack: nn.Module, x: Tensor) -> Tensor:
 def fit_stack(stack: nn.Module, data: Data | WalkStream, *, progress: bool = False) -> float:
     """Fit ``stack`` layer by layer on ``data.inputs`` with ``torch_sfa.fit`` (a
     ``WalkStream``: streamed, one pass per fittable layer); return the seconds. The progress
-    bar counts fitted layers."""
+    bar counts fitted layers.
+
+    Args:
+        stack: the feature pipeline (an nn.Sequential of torch_sfa layers).
+        data: `Data` (in memory, with its episode starts) or a ``WalkStream``.
+        progress: show a tqdm bar.
+
+    Returns:
+        The wall time of the fit in seconds.
+    """
     from torch_sfa import fit, is_fittable
     from torch_sfa.fitting import leaves
 
@@ -243,6 +292,26 @@ def fit_policy_features(
     (``k`` int, ``auto`` or ``all``; the slowest or the first), standardized on ``train``,
     and each driving-force component's best-correlated output on ``fresh``. ``train`` and
     ``fresh`` are ``Data``, or streams of ``WalkChunk`` (``_measure_stream``).
+
+    Args:
+        stack: the fitted pipeline.
+        train: the training data (or stream): eta and the standardization.
+        fresh: held-out data (or stream): the correlations.
+        names: the driving-force names, in column order.
+        k: the policy's features: an int, ``"auto"`` (those slower than the slowest
+            non-constant input) or ``"all"``.
+        select_by: ``"slowest"`` (the k smallest eta) or ``"first"`` (the first k outputs).
+        standardize: give the policy zero-mean, unit-variance features.
+        rl_noise_std: Gaussian noise on the standardized features during RL.
+        sample_frames: training frames kept for TensorBoard.
+        fit_seconds: the fit's wall time, recorded in the analysis.
+
+    Returns:
+        ``(features, analysis)``: the ``PolicyFeatures`` module the RL phase reads (the
+        stack, the chosen columns, their standardization) and the `SfaAnalysis`.
+
+    Raises:
+        torch_sfa.errors.ConfigError: every input is constant (key ``task``).
     """
     measure = _measure_data if isinstance(train, Data) else _measure_stream
     m = measure(stack, train, fresh, standardize, sample_frames)  # type: ignore[arg-type]
@@ -444,7 +513,11 @@ def experiment_policy_features(
 
 
 def run_sfa_phase(exp: Any) -> tuple[PolicyFeatures, SfaAnalysis]:
-    """The whole SFA phase of an ``Experiment``: collect (or stream), fit, analyse."""
+    """The whole SFA phase of an ``Experiment``: collect (or stream), fit, analyse.
+
+    Returns:
+        ``(features, analysis)`` as `fit_policy_features`.
+    """
     progress = exp.logging.progress
     if experiment_streams(exp):
         walk: Callable[[Any, str], Data | WalkStream] = experiment_walk_stream
