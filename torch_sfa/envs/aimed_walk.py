@@ -36,6 +36,12 @@ class AimedWalk:
     offset`` (``clamp(distance / paddle_speed, -1, 1)``); otherwise it is the random
     walk's action. An offset within half the paddle length (10 units by default)
     still hits whenever the paddle can get there in time. Holds its own generator.
+
+    Args:
+        walk: the `RandomWalk` used while not aiming.
+        aim_prob: the share of approaches it aims at, in [0, 1].
+        aim_spread: the largest aiming offset, in Pong units.
+        seed: seed of the aiming draws.
     """
 
     def __init__(

@@ -201,6 +201,30 @@ def CartPole(
     a field given next to ``params`` is an error. (A function named like the class it used to be.)
     Action: ``(B,)`` floats, force ``max_force * clamp(a, -1, 1)`` newtons (positive
     pushes to +x).
+
+    Args:
+        num_envs: B.
+        width: frame width in pixels; None: the `CartPoleParams` default.
+        height: frame height in pixels; None: the default.
+        params: a whole `CartPoleParams` (not together with a field).
+        **kwargs: more `CartPoleParams` fields and the `VectorEnv` options.
+
+    Returns:
+        A `VectorEnv`: observations ``(B, height, width)``, driving force ``theta``,
+        ``omega``, ``x``, ``v``.
+
+    Raises:
+        torch_sfa.errors.ArgumentError: a bad field or option, naming it.
+
+    Examples:
+        ```python
+        from torch_sfa.envs import CartPole
+
+        env = CartPole(4, width=50, height=10, seed=0)
+        obs, info = env.reset()
+        assert obs.shape == (4, 10, 50)
+        assert env.driving_force_names == ("theta", "omega", "x", "v")
+        ```
     """
     given = {"width": width, "height": height}
     fields = {k: v for k, v in given.items() if v is not None}
