@@ -1,10 +1,10 @@
 """Fit one stack three ways (a tensor, a list of chunks, a stream) and look at what it found.
 
-The data are random-walk videos of Pong. A stream is a function that returns a fresh
-iterable of chunks: `fit` calls it once per fittable layer, so memory holds one chunk plus
-the layers' statistics, never the whole video. Chunks split along the sequences give the
-same statistics as the whole tensor (a time difference never crosses a sequence), so all
-three fits agree up to float rounding.
+The data are random-walk videos of Pong, as the learning system records them. A stream is a
+function that returns a fresh iterable of chunks: `fit` calls it once per fittable layer, so
+memory holds one chunk plus the layers' statistics, never the whole video. Chunks split
+along the sequences give the same statistics as the whole tensor (a time difference never
+crosses a sequence), so all three fits agree up to float rounding.
 
     python examples/fit_stack.py          # writes docs/figures/fit_stack_eta.png
 """
@@ -18,7 +18,7 @@ from torch import nn
 
 import torch_sfa
 from _common import FIGURES, pyplot
-from torch_sfa.envs import Pong, collect
+from torch_sfa.envs import AimedWalk, Pong, RandomWalk, collect
 
 
 def make_stack() -> nn.Sequential:
@@ -38,7 +38,9 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     args = parser.parse_args(argv)
 
     # --8<-- [start:core]
-    data = collect(Pong(args.envs, image_size=args.image_size), args.steps, seed=0)
+    # the SFA phase's walk: a persistent random action that returns 20% of the balls
+    walk = AimedWalk(RandomWalk(seed=1), aim_prob=0.2, seed=2)
+    data = collect(Pong(args.envs, image_size=args.image_size), args.steps, walk, seed=0)
     frames, starts = data.frames, data.episode_starts  # (B, T, D) and (B, T) bool
     print(f"frames {tuple(frames.shape)}, {int(starts.sum())} episode starts")
 
