@@ -141,8 +141,9 @@ def fit(
         ``module``, fitted and in eval mode.
 
     Raises:
-        TypeError: a leaf that is not fittable but holds fittable layers (fit cannot know
-            their order), or episode starts for a chunk that is not a tensor.
+        TypeError: ``data`` of another type, a leaf that is not fittable but holds
+            fittable layers (fit cannot know their order), or episode starts for a chunk
+            that is not a tensor.
         ValueError: episode starts of the wrong shape or an empty batch (before any layer
             changes), ``episode_starts`` together with a stream, or a layer's own error
             (its rank, no time differences, ...); the unfinished layers are then reset.

@@ -96,18 +96,24 @@ def test_train_from_python_stops_and_resumes(tmp_path):
 
 
 def test_guide_code_blocks_compile():
-    """The guide's own python blocks (not the ones included from examples/) are valid Python."""
+    """The guide's own python blocks (not the ones included from examples/) are valid Python,
+    and the home page's example runs and finds the paddle."""
     import re
 
-    guide = Path(__file__).resolve().parents[2] / "docs" / "guide"
+    docs = Path(__file__).resolve().parents[2] / "docs"
+    pages = [docs / "index.md", *sorted((docs / "guide").glob("*.md"))]
     blocks = [
         (page.name, block)
-        for page in sorted(guide.glob("*.md"))
+        for page in pages
         for block in re.findall(r"```python\n(.*?)```", page.read_text(), re.S)
     ]
-    assert len(blocks) >= 3
+    assert len(blocks) >= 4
     for name, block in blocks:
         compile(block, name, "exec")
+    namespace: dict = {}
+    exec(compile(blocks[0][1], blocks[0][0], "exec"), namespace)
+    assert namespace["slow"].shape == (16, 500, 32)
+    assert float(namespace["corr"].abs()[-1]) > 0.9  # paddle_y
 
 
 def _docstring_examples() -> list[tuple[str, str]]:
