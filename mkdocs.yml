@@ -72,6 +72,7 @@ nav:
       - torch_sfa.stacks: api/stacks.md
       - torch_sfa.hsfa: api/hsfa.md
       - torch_sfa.fitting: api/fitting.md
+      - torch_sfa.online: api/online.md
       - torch_sfa.analysis: api/analysis.md
       - torch_sfa.envs: api/envs.md
       - torch_sfa.optim: api/optim.md
