@@ -62,12 +62,14 @@ def fmt(values: list[float]) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--image-size", type=int, default=10)
-    ap.add_argument("--half-life", type=float, default=64000.0, help="frames")
+    ap.add_argument("--half-life", type=float, default=float("inf"), help="frames")
+    ap.add_argument("--window", type=int, default=96000, help="frames (0: none)")
     ap.add_argument("--solve-every", type=int, default=16000, help="frames")
     ap.add_argument("--frames", type=int, default=192000, help="update frames per part")
     ap.add_argument("--every", type=int, default=32000, help="frames between measurements")
     ap.add_argument("--steps", type=int, default=50, help="time steps per update chunk")
     ap.add_argument("--drift", nargs="*", default=["camera_x=1"], help="PongParams fields")
+    ap.add_argument("--schedule", default="sweep", choices=("sweep", "cascade"))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--parts", default="stationary,drift,speed")
     a = ap.parse_args()
@@ -88,14 +90,19 @@ def main() -> None:
         return collect_walk_data(t, frames=frames, envs=envs, seed=a.seed, tag=tag)
 
     def online() -> torch.nn.Sequential:
-        stack = online_sfa_stack(seed=a.seed, half_life=a.half_life, solve_every=a.solve_every)
+        stack = online_sfa_stack(
+            seed=a.seed,
+            half_life=a.half_life,
+            window=a.window or None,
+            solve_every=a.solve_every,
+        )
         return ts.fit(stack, train.inputs, episode_starts=train.starts)
 
     def stream(stack, data, measure) -> list[tuple[int, list[float]]]:
         out, done = [], 0
         for t0 in range(0, data.inputs.shape[1], a.steps):
             x, s = data.inputs[:, t0 : t0 + a.steps], data.starts[:, t0 : t0 + a.steps]
-            update(stack, x, s)
+            update(stack, x, s, schedule=a.schedule)
             done += x.shape[0] * x.shape[1]
             if done % a.every < envs * a.steps:
                 out.append((done, measure(stack)))
@@ -104,8 +111,10 @@ def main() -> None:
     train = walk(task, exp.collect.frames, "collect")
     fresh = walk(task, exp.analysis.frames, "analysis")
     corr_names = " / ".join(COMPONENTS)
-    print(f"Pong {a.image_size}x{a.image_size}, half_life {a.half_life:g}, solve_every "
-          f"{a.solve_every}, chunks of {envs} x {a.steps}; corr = {corr_names}")  # fmt: skip
+    forget = f"window {a.window}" if a.window else f"half_life {a.half_life:g}"
+    size, every = f"{a.image_size}x{a.image_size}", a.solve_every
+    print(f"Pong {size}, {forget}, {a.schedule}, solve_every {every}, "
+          f"chunks of {envs} x {a.steps}; corr = {corr_names}")  # fmt: skip
     batch = ts.fit(ts.sfa_stack(seed=a.seed), train.inputs, episode_starts=train.starts)
     before = table_corr(batch, fresh, names)
     print(f"batch SFA: {fmt(before)}")
@@ -135,30 +144,28 @@ def main() -> None:
         print(f"recovered after: {recovered if recovered is not None else 'not within'} frames")
 
     if "speed" in parts:
-        more = walk(task, 64 * 500, "speed")
-        stack = online()
+        more = walk(task, envs * 500, "speed")
+        steps = range(0, more.inputs.shape[1], a.steps)
+        chunks = [(more.inputs[:, t : t + a.steps], more.starts[:, t : t + a.steps]) for t in steps]
+        print("\n| schedule | update frames/s (1 thread, median) |\n|---|---|")
+        for schedule in ("cascade", "sweep"):
+            stack = online()
+            for m in online_layers(stack):
+                m.solve_every = 10**12  # time the accumulation alone
+            update(stack, *chunks[0], schedule=schedule)  # warm-up
+            times = []
+            for x, s in chunks[1:]:
+                t0 = time.perf_counter()
+                update(stack, x, s, schedule=schedule)
+                times.append(time.perf_counter() - t0)
+            per = sorted(times)[len(times) // 2]
+            print(f"| {schedule} | {envs * a.steps / per:,.0f} |")
+        solves = []
         for m in online_layers(stack):
-            m.solve_every = 10**12
-        chunks = [
-            (more.inputs[:, t : t + a.steps], more.starts[:, t : t + a.steps])
-            for t in range(0, 500, a.steps)
-        ]
-        update(stack, *chunks[0])  # warm-up
-        times = []
-        for x, s in chunks[1:]:
             t0 = time.perf_counter()
-            update(stack, x, s)
-            times.append(time.perf_counter() - t0)
-        per = sorted(times)[len(times) // 2]
-        t0 = time.perf_counter()
-        for m in online_layers(stack):
             m.solve()
-        solve = time.perf_counter() - t0
-        rate = envs * a.steps / per
-        print(f"\nupdate (1 thread, median of {len(times)} chunks): {rate:,.0f} frames/s; "
-              f"one solve of all {len(online_layers(stack))} layers: {solve:.3f} s "
-              f"(= {solve / a.solve_every * 1e6:.1f} us per frame at solve_every {a.solve_every}; "
-              f"with solves {1 / (1 / rate + solve / a.solve_every):,.0f} frames/s)")  # fmt: skip
+            solves.append(time.perf_counter() - t0)
+        print(f"\nsolve seconds per layer (bottom-up): {', '.join(f'{t:.3f}' for t in solves)}")
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ import math
 
 from torch import Tensor, nn
 
+from .errors import ArgumentError
 from .fitting import TRAIN_DURING_FIT, _apply, leaves
 from .layers import Noise, OnlineSFA, PolynomialExpansion
 from .layers.arguments import check_half_life, check_int, check_nonnegative, check_seed
@@ -26,7 +27,7 @@ from .layers.data import check_starts
 from .layers.noise import Relative, relative_mode
 from .stacks import INPUT_NOISE_RELATIVE, INPUT_NOISE_STD, NOISE_RELATIVE, NOISE_STD
 
-__all__ = ["update", "online_layers", "online_sfa_stack"]
+__all__ = ["update", "online_layers", "online_sfa_stack", "SCHEDULES"]
 
 
 def online_layers(module: nn.Module) -> list[OnlineSFA]:
@@ -34,20 +35,43 @@ def online_layers(module: nn.Module) -> list[OnlineSFA]:
     return [m for m in leaves(module) if isinstance(m, OnlineSFA)]
 
 
-def update(module: nn.Module, chunk: Tensor, episode_starts: Tensor | None = None) -> nn.Module:
+#: how `update` shares a chunk among the OnlineSFA layers of a stack
+SCHEDULES = ("cascade", "sweep")
+
+
+def update(
+    module: nn.Module,
+    chunk: Tensor,
+    episode_starts: Tensor | None = None,
+    *,
+    schedule: str = "cascade",
+) -> nn.Module:
     """One online step of a stack: ``chunk`` (..., T, D), continuing the previous chunk in
-    time sequence by sequence, goes up the stack once; every `OnlineSFA` updates from its
-    input (and re-solves when due), other layers run as in `torch_sfa.fit` (Noise and
-    dropout in training mode, the rest in eval mode). A fittable layer that cannot learn
-    online (e.g. SFA) must be fitted already and stays as it is.
+    time sequence by sequence, goes up the stack once; other layers run as in
+    `torch_sfa.fit` (Noise and dropout in training mode, the rest in eval mode). A fittable
+    layer that cannot learn online (e.g. SFA) must be fitted already and stays as it is.
+
+    ``schedule``: ``"cascade"``: every `OnlineSFA` updates from its input (and re-solves
+    when due). ``"sweep"``: only one layer learns at a time, the one with the fewest solves
+    (the lowest on ties), so layers take turns bottom-up, one ``solve_every`` block each;
+    the layers below it are frozen while it accumulates, so with ``window=solve_every``
+    every solve is batch SFA on the last block exactly as the current lower layers
+    produce it (a streamed refit, layer by layer), and a frame costs one layer's products.
 
     Returns the module in eval mode. Raises TypeError for a module with no `OnlineSFA`.
     """
     layers = leaves(module)
-    if not any(isinstance(m, OnlineSFA) for m in layers):
+    online = [m for m in layers if isinstance(m, OnlineSFA)]
+    if not online:
         raise TypeError(
             f"update: {type(module).__name__} holds no OnlineSFA layer; nothing learns online"
         )
+    if schedule not in SCHEDULES:
+        raise ValueError(f"update: schedule must be one of {SCHEDULES}, got {schedule!r}")
+    active = None
+    if schedule == "sweep":
+        solves = [m.solves for m in online]
+        active = online[solves.index(min(solves))]
     starts = check_starts("update", episode_starts, chunk)
     module.train()
     for m in layers:
@@ -58,9 +82,10 @@ def update(module: nn.Module, chunk: Tensor, episode_starts: Tensor | None = Non
             x = chunk
             for m in layers:
                 if isinstance(m, OnlineSFA):
-                    m.update(x, starts)
-                    if not m.is_fitted:
-                        break  # the layers above wait for its first solve
+                    if active is None or m is active:
+                        m.update(x, starts)
+                        if not m.is_fitted or m is active:
+                            break  # the layers above wait for its first solve / their turn
                     m.eval()
                 elif is_fittable(m) and not getattr(m, "is_fitted", True):
                     raise ValueError(
@@ -83,10 +108,12 @@ def online_sfa_stack(
     input_noise_std: float = INPUT_NOISE_STD,
     input_noise_relative: Relative | bool = INPUT_NOISE_RELATIVE,
     half_life: float = math.inf,
+    window: int | None = None,
     solve_every: int = 10_000,
 ) -> nn.Sequential:
-    """`torch_sfa.sfa_stack` with `OnlineSFA` layers (``half_life``, ``solve_every``,
-    Procrustes alignment): the same layers and the same batch fit, then `update`."""
+    """`torch_sfa.sfa_stack` with `OnlineSFA` layers (``half_life`` or ``window``,
+    ``solve_every``, Procrustes alignment): the same layers and the same batch fit, then
+    `update`."""
     owner = "online_sfa_stack"
     layers = check_int(owner, "layers", layers)
     out_features = check_int(owner, "out_features", out_features)
@@ -98,9 +125,16 @@ def online_sfa_stack(
     input_noise_relative = relative_mode(owner, "input_noise_relative", input_noise_relative)
     half_life = check_half_life(owner, "half_life", half_life)
     solve_every = check_int(owner, "solve_every", solve_every)
+    if window is not None:
+        window = check_int(owner, "window", window)
+        if not math.isinf(half_life):
+            why = "cannot be given with a finite half_life: choose one way to forget"
+            raise ArgumentError(owner, "window", window, why)
 
     def sfa() -> OnlineSFA:
-        return OnlineSFA(out_features, clip=True, half_life=half_life, solve_every=solve_every)
+        return OnlineSFA(
+            out_features, clip=True, half_life=half_life, window=window, solve_every=solve_every
+        )
 
     def noise(i: int, std: float, relative: Relative) -> Noise:
         return Noise(std, relative=relative, seed=None if seed is None else seed + i)

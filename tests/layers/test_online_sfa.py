@@ -133,10 +133,54 @@ def test_sign_alignment_keeps_the_slowest_first_order():
 def test_fit_keeps_statistics_counted_as_the_window():
     x = _signals(t=2000)
     online = ts.OnlineSFA(2, half_life=1000.0).fit(x)  # 8000 frames, window ~1443
-    assert online._stats.moments.n == pytest.approx(online.window)
-    assert online.window == pytest.approx(1 / (1 - 0.5 ** (1 / 1000.0)))
+    assert online._stats.moments.n == pytest.approx(online.memory)
+    assert online.memory == pytest.approx(1 / (1 - 0.5 ** (1 / 1000.0)))
     batch = ts.SFA(2).fit(x)
     torch.testing.assert_close(online.projection, batch.projection)
+
+
+def _blocks_of(x: torch.Tensor, steps: int) -> tuple[list[torch.Tensor], torch.Tensor]:
+    """x cut into time blocks, and episode starts at every block's first step."""
+    starts = torch.zeros(x.shape[:2], dtype=torch.bool)
+    starts[:, ::steps] = True
+    return [x[:, a : a + steps] for a in range(0, x.shape[1], steps)], starts
+
+
+def test_window_is_batch_sfa_on_exactly_the_last_blocks():
+    x = _signals(t=1000)  # 4 sequences; blocks of 50 steps = 200 frames
+    blocks, starts = _blocks_of(x, 50)
+    online = ts.OnlineSFA(3, window=600, solve_every=200, align="none")
+    assert online.max_blocks == 3
+    for i, b in enumerate(blocks):
+        online.update(b, starts[:, 50 * i : 50 * i + 50])
+    assert online.solves == len(blocks)
+    ref = ts.SFA(3).fit(x[:, -150:], starts[:, -150:])
+    torch.testing.assert_close(online.projection, ref.projection, rtol=0, atol=1e-10)
+    torch.testing.assert_close(online.delta, ref.delta, rtol=0, atol=1e-12)
+
+
+def test_window_forgets_the_past_exactly():
+    old = _signals(t=400, seed=3) * 5 + 2  # another world
+    x = _signals(t=600)
+    a = ts.OnlineSFA(2, window=400, solve_every=200, align="none").fit(old)
+    b = ts.OnlineSFA(2, window=400, solve_every=200, align="none")
+    for online in (a, b):
+        for t0 in range(0, 600, 50):
+            online.update(x[:, t0 : t0 + 50])
+    torch.testing.assert_close(a.projection, b.projection, rtol=0, atol=1e-10)
+
+
+def test_window_state_dict_round_trip():
+    x = _signals(t=600)
+    a = ts.OnlineSFA(2, window=400, solve_every=200).fit(x[:, :200])
+    a.update(x[:, 200:330])
+    b = ts.OnlineSFA(2, window=400, solve_every=200)
+    buf = io.BytesIO()
+    torch.save(a.state_dict(), buf)
+    b.load_state_dict(torch.load(io.BytesIO(buf.getvalue()), weights_only=True))
+    a.update(x[:, 330:]).solve()
+    b.update(x[:, 330:]).solve()
+    torch.testing.assert_close(b.projection, a.projection, rtol=0, atol=0)
 
 
 def test_state_dict_resumes_online_learning_exactly():
@@ -170,6 +214,8 @@ def test_inference_mode_update_then_autograd_forward():
         ({"solve_every": 0}, "solve_every"),
         ({"solve_every": 2.5}, "solve_every"),
         ({"align": "flip"}, "align"),
+        ({"window": 0}, "window"),
+        ({"window": 100, "half_life": 50.0}, "window"),
     ],
 )
 def test_bad_arguments_name_the_argument(kwargs, name):
@@ -223,3 +269,40 @@ def test_stack_update_errors():
         online_sfa_stack(half_life=-1.0)
     assert err.value.owner == "online_sfa_stack" and err.value.name == "half_life"
     assert math.isinf(online_sfa_stack()[1].half_life)
+
+
+def _span_residual(y: torch.Tensor, ref: torch.Tensor) -> float:
+    """How much of y lies outside the span of ref's columns (relative)."""
+    y2, r2 = y.reshape(-1, y.shape[-1]).double(), ref.reshape(-1, ref.shape[-1]).double()
+    r2 = torch.cat([r2, torch.ones_like(r2[:, :1])], 1)
+    fit = r2 @ torch.linalg.lstsq(r2, y2).solution
+    return float((y2 - fit).norm() / y2.norm())
+
+
+def test_sweep_refits_one_layer_at_a_time_on_the_current_lower_layers():
+    x = _stationary(n=8, t=1500, d=10).float()
+    blocks = [x[:, a : a + 250] for a in range(500, 1500, 250)]  # 2000 frames each
+    quiet = {"noise_std": 0.0, "input_noise_std": 0.0}
+    stack = online_sfa_stack(layers=2, out_features=4, window=2000, solve_every=2000, **quiet)
+    ts.fit(stack, x[:, :500])
+    first, second = online_layers(stack)
+    update(stack, blocks[0], schedule="sweep")  # layer 1's turn
+    assert (first.solves, second.solves) == (2, 1)
+    ref1 = ts.SFA(4, clip=True).fit(blocks[0])
+    assert _span_residual(first(x), ref1(x)) < 1e-6
+    frozen = first.projection.clone()
+    update(stack, blocks[1], schedule="sweep")  # layer 2's turn: layer 1 stays
+    assert (first.solves, second.solves) == (2, 2)
+    assert torch.equal(first.projection, frozen)
+    expanded = stack[3](first(blocks[1]))  # PolynomialExpansion of the current layer 1
+    ref2 = ts.SFA(4, clip=True).fit(expanded)
+    probe = stack[3](first(x))
+    assert _span_residual(second(probe), ref2(probe)) < 1e-5
+    update(stack, blocks[2], schedule="sweep")
+    assert (first.solves, second.solves) == (3, 2)  # layer 1 again
+
+
+def test_update_refuses_an_unknown_schedule():
+    stack = online_sfa_stack(layers=1).eval()
+    with pytest.raises(ValueError, match="schedule"):
+        update(stack, _signals().float(), schedule="random")

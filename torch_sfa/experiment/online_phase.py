@@ -73,5 +73,5 @@ class OnlineLearner:
             for m in stack.modules():
                 if isinstance(m, Noise):
                     m.reseed("online", generation)
-            update(stack, inputs, starts)
+            update(stack, inputs, starts, schedule=self.settings.schedule)
         return {name: float(v) for name, v in zip(self.names, best, strict=True)}

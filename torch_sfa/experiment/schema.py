@@ -300,12 +300,19 @@ class OnlineConfig:
     """Online features in the RL phase: before each generation, ``frames`` frames of the
     SFA-phase walk (``envs`` environments) in the world the agent faces now; the policy
     features' correlation with the driving force is measured on them (before learning:
-    prequential), then the stack's OnlineSFA layers learn from them. 0: off."""
+    prequential), then the stack's OnlineSFA layers learn from them (``schedule``, see
+    `torch_sfa.online.update`). 0: off."""
 
     frames: int = 0
     envs: int = 64
+    schedule: str = "sweep"
 
     def __post_init__(self) -> None:
+        from torch_sfa.online import SCHEDULES
+
+        if self.schedule not in SCHEDULES:
+            listed = ", ".join(SCHEDULES)
+            raise ArgumentError("online", "schedule", self.schedule, f"must be one of {listed}")
         _check_int("online", "frames", self.frames, 0)
         _check_int("online", "envs", self.envs, 1)
         if self.frames and self.frames // self.envs < 2:

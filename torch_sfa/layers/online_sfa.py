@@ -9,6 +9,7 @@ from typing import Any
 import torch
 from torch import Tensor
 
+from ..errors import ArgumentError
 from .arguments import check_choice, check_half_life, check_int
 from .base import fitting_mode
 from .data import as_sequences, check_data, check_starts
@@ -63,6 +64,7 @@ class OnlineSFA(SFA):
         out_features: int | None = None,
         *,
         half_life: float = math.inf,
+        window: int | None = None,
         solve_every: int = 10_000,
         align: str = "procrustes",
         clip: bool = False,
@@ -73,6 +75,11 @@ class OnlineSFA(SFA):
         name = type(self).__name__
         self.half_life = check_half_life(name, "half_life", half_life)
         self.solve_every = check_int(name, "solve_every", solve_every)
+        self.window = None if window is None else check_int(name, "window", window)
+        if self.window is not None and not math.isinf(self.half_life):
+            why = "cannot be given with a finite half_life: choose one way to forget"
+            raise ArgumentError(name, "window", window, why)
+        self._blocks: list[SFAStats] = []  # window mode: the finished blocks, oldest first
         self.align = check_choice(name, "align", align, ALIGNMENTS)
         self._tail: Tensor | None = None  # (N, D) last input frame of each sequence
         self._since_solve = 0  # frames added since the last solve
@@ -80,28 +87,40 @@ class OnlineSFA(SFA):
         self.solves = 0  # solves since construction or reset (fit counts one)
 
     @property
-    def window(self) -> float:
-        """The statistics' total weight at stationarity, in frames: 1 / (1 - 0.5^(1/h))."""
-        return (
-            math.inf
-            if math.isinf(self.half_life)
-            else 1 / -math.expm1(-math.log(2) / self.half_life)
-        )
+    def memory(self) -> float:
+        """How many frames the statistics hold at stationarity: ``window``, or the total
+        weight 1 / (1 - 0.5^(1/half_life)) of exponential forgetting (inf: all)."""
+        if self.window is not None:
+            return float(self.window)
+        if math.isinf(self.half_life):
+            return math.inf
+        return 1 / -math.expm1(-math.log(2) / self.half_life)
+
+    @property
+    def max_blocks(self) -> int:
+        """Window mode: the finished blocks of about ``solve_every`` frames kept."""
+        return max(1, round(self.window / self.solve_every)) if self.window else 0
 
     def reset(self) -> OnlineSFA:
         super().reset()
         self._tail, self._since_solve, self.solves, self._recent = None, 0, 0, None
+        self._blocks = []
         return self
 
     # -- batch fit: SFA's, keeping the statistics for update ---------------------------
     def finalize(self) -> OnlineSFA:
         stats = self._stats
-        super().finalize()  # solves and frees self._stats
-        self._stats = stats
-        excess = stats.moments.n / self.window
-        if excess > 1:  # count the fitted data as the most recent `window` frames
-            self._scale(1 / excess)
-        self._tail, self._since_solve, self.solves = None, 0, 1
+        if stats is not None and self.window is not None:
+            self._blocks, self._stats = [stats], None  # the fitted data: one block
+            with fitting_mode():
+                self._solve()
+        else:
+            super().finalize()  # solves and frees self._stats
+            self._stats = stats
+            excess = stats.moments.n / self.memory
+            if excess > 1:  # count the fitted data as the most recent `memory` frames
+                self._scale(1 / excess)
+        self._tail, self._since_solve, self.solves, self._recent = None, 0, 1, None
         return self
 
     stop_training = finalize
@@ -138,11 +157,17 @@ class OnlineSFA(SFA):
     def solve(self) -> OnlineSFA:
         """Solve from the current statistics now, aligned with the previous solution."""
         name = type(self).__name__
-        if self._stats is None:
+        if self._stats is None and not self._blocks:
             raise ValueError(f"{name}: nothing to solve: no data was given to update or fit")
         with fitting_mode():
             previous = (self.mean, self.projection) if self.is_fitted else None
-            self._recentre()
+            if self.window is not None:
+                if self._stats is not None:  # the current block is finished
+                    self._blocks.append(self._stats)
+                    self._stats = None
+                del self._blocks[: max(0, len(self._blocks) - self.max_blocks)]
+            else:
+                self._recentre()
             self._solve()
             if previous is not None:
                 self._align_to(*previous)
@@ -216,17 +241,34 @@ class OnlineSFA(SFA):
         solve treated as constant (exact zero coefficients): forgetting never brings a
         variance to exactly zero, so without this a pixel that went dark in a drift would
         keep its old, ever smaller variance and be whitened back to unit variance."""
+        mean, cov, dcov = self._current()
         recent = self._recent
-        if recent is None or bool((recent[1] > recent[0]).all()):
-            super()._solve()
-            return
-        st = self._stats
-        if st.nd == 0:
-            super()._solve()  # its error
-        live = (recent[1] > recent[0]).to(torch.float64)
-        mask = live[:, None] * live
-        mean, cov = st.moments.mean_cov()
-        self._solve_from(mean, cov * mask, symmetric(st.dscatter) / st.nd * mask)
+        if recent is not None and not bool((recent[1] > recent[0]).all()):
+            live = (recent[1] > recent[0]).to(torch.float64)
+            mask = live[:, None] * live
+            cov, dcov = cov * mask, dcov * mask
+        self._solve_from(mean, cov, dcov)
+
+    def _current(self) -> tuple[Tensor, Tensor, Tensor]:
+        """(mean, covariance, difference covariance) of the statistics held now: the
+        weighted ones, or in window mode the kept blocks merged exactly (Chan et al.)."""
+        name = type(self).__name__
+        blocks = self._blocks if self.window is not None else [self._stats]
+        nd = sum(b.nd for b in blocks)
+        if nd == 0:
+            raise ValueError(
+                f"{name}: no time differences to fit: every step is an episode start "
+                "or a sequence boundary"
+            )
+        dcov = sum(symmetric(b.dscatter) for b in blocks) / nd
+        if len(blocks) == 1:
+            mean, cov = blocks[0].moments.mean_cov()
+            return mean, cov, dcov
+        parts = [(b.moments.n, *b.moments.mean_cov()) for b in blocks]
+        n = sum(p[0] for p in parts)
+        mean = sum(w * m for w, m, _ in parts) / n
+        cov = sum(w * (c + torch.outer(m - mean, m - mean)) for w, m, c in parts) / n
+        return mean, cov, dcov
 
     def _recentre(self) -> None:
         """Move the shift to the current mean (exact), so a drifting mean never makes the
@@ -244,7 +286,7 @@ class OnlineSFA(SFA):
         new = self.projection
         if self.align == "none" or old_projection.shape != new.shape:
             return
-        _, cov = self._stats.moments.mean_cov()
+        _, cov, dcov = self._current()
         cross = new.T @ cov @ old_projection  # (K, K): covariance of new and old outputs
         if self.align == "sign":
             sign = torch.sign(cross.diagonal())
@@ -253,25 +295,16 @@ class OnlineSFA(SFA):
             return
         u, _, vh = torch.linalg.svd(cross)
         aligned = new @ (u @ vh)
-        dcov = symmetric(self._stats.dscatter) / self._stats.nd
         self.projection = aligned
         self.delta = ((dcov @ aligned) * aligned).sum(0).clamp_min(0)
 
     # -- state: the statistics travel as extra state ------------------------------------
     def get_extra_state(self) -> dict[str, Any]:
-        st: SFAStats | None = self._stats
         state: dict[str, Any] = {"since_solve": self._since_solve, "solves": self.solves}
-        if st is not None:
-            mom = st.moments
-            state.update(
-                width=st.width,
-                shift=mom.shift,
-                sum=mom.sum,
-                scatter=mom.scatter,
-                n=float(mom.n),
-                dscatter=st.dscatter,
-                nd=float(st.nd),
-            )
+        if self._stats is not None:
+            state.update(_stats_state(self._stats))
+        if self._blocks:
+            state["blocks"] = [_stats_state(b) for b in self._blocks]
         if self._tail is not None:
             state["tail"] = self._tail
         if self._recent is not None:
@@ -283,25 +316,38 @@ class OnlineSFA(SFA):
         self.solves = int(state.get("solves", 0))
         self._tail = state.get("tail")
         self._recent = state.get("recent")
-        if "scatter" not in state:
-            self._stats = None
-            return
-        mom = Moments(
-            state["shift"].clone(),
-            state["sum"].clone(),
-            state["scatter"].clone(),
-            self.matmul_dtype,
-            float(state["n"]),
-        )
-        self._stats = SFAStats(
-            int(state["width"]), mom, state["dscatter"].clone(), float(state["nd"])
-        )
+        self._stats = _stats_of(state, self.matmul_dtype) if "scatter" in state else None
+        self._blocks = [_stats_of(b, self.matmul_dtype) for b in state.get("blocks", [])]
 
     def extra_repr(self) -> str:
         return (
             f"half_life={self.half_life:g}, solve_every={self.solve_every}, align={self.align!r}, "
             + super().extra_repr()
         )
+
+
+def _stats_state(st: SFAStats) -> dict[str, Any]:
+    mom = st.moments
+    return {
+        "width": st.width,
+        "shift": mom.shift,
+        "sum": mom.sum,
+        "scatter": mom.scatter,
+        "n": float(mom.n),
+        "dscatter": st.dscatter,
+        "nd": float(st.nd),
+    }
+
+
+def _stats_of(state: dict[str, Any], matmul_dtype: torch.dtype) -> SFAStats:
+    mom = Moments(
+        state["shift"].clone(),
+        state["sum"].clone(),
+        state["scatter"].clone(),
+        matmul_dtype,
+        float(state["n"]),
+    )
+    return SFAStats(int(state["width"]), mom, state["dscatter"].clone(), float(state["nd"]))
 
 
 __all__ = ["OnlineSFA", "ALIGNMENTS"]
