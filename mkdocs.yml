@@ -65,6 +65,7 @@ nav:
       - FEM and the hill climber: guide/optimizers.md
       - The learning system (train.py): guide/train.md
       - Hierarchical SFA and real environments: guide/hsfa.md
+      - Online SFA and drifting tasks: guide/online.md
       - Coming from MDP: guide/mdp.md
   - API reference:
       - torch_sfa: api/torch_sfa.md

@@ -1,15 +1,21 @@
-"""Online learning of a whole stack: `update` feeds one chunk bottom-up through a stack whose
+"""Online learning of a whole stack: `update` feeds one chunk through a stack whose
 `OnlineSFA` layers keep learning; `online_sfa_stack` is the thesis stack built from them.
 
-How a stack stays consistent while every layer adapts: `update` runs the chunk through the
-stack once, in order; each `OnlineSFA` first adds the chunk as its *current* lower layers
-produce it, then (its own solve done, if one was due) passes its output up. So the
-statistics of layer i hold its input as produced by the lower layers of the time, a mix
-of their past solutions. Two things bound that mix: alignment (a lower layer's new
-solution is rotated onto its previous one, so its outputs change only as much as the data
-did, not by a reordering or a sign flip) and forgetting (after a few half-lives the frames
-made by an older lower solution weigh nothing). A layer that has not solved yet stops the
-pass: the layers above it wait for its first outputs.
+How a stack stays consistent while its layers adapt: a layer's statistics hold its input
+as the lower layers produced it when each frame came in.
+
+- ``schedule="sweep"`` (the consistent one): one layer learns at a time, bottom-up, one
+  ``solve_every`` block each, while the layers below it are frozen. With
+  ``window=solve_every`` a layer's statistics then come from exactly one lower solution,
+  the current one, and each solve is batch SFA on the last block (a streamed layer-wise
+  refit). A change of the world reaches the top after one sweep (layers x block frames).
+- ``schedule="cascade"``: every layer learns from every chunk, so the statistics of layer
+  i mix the outputs of several past solutions of the layers below. Alignment (a new
+  solution matched to the previous one) and forgetting bound the mix; with a long memory
+  the stack holds (docs/results.md, "Online SFA"), with a short one the quadratic layers
+  overfit, their solutions jump between solves and the mix degrades the stack.
+
+A layer that has not solved yet stops the pass: the layers above it wait for its outputs.
 """
 
 from __future__ import annotations
@@ -21,10 +27,17 @@ from torch import Tensor, nn
 from .errors import ArgumentError
 from .fitting import TRAIN_DURING_FIT, _apply, leaves
 from .layers import Noise, OnlineSFA, PolynomialExpansion
-from .layers.arguments import check_half_life, check_int, check_nonnegative, check_seed
+from .layers.arguments import (
+    check_choice,
+    check_half_life,
+    check_int,
+    check_nonnegative,
+    check_seed,
+)
 from .layers.base import fitting_mode, is_fittable
 from .layers.data import check_starts
 from .layers.noise import Relative, relative_mode
+from .layers.online_sfa import ALIGNMENTS
 from .stacks import INPUT_NOISE_RELATIVE, INPUT_NOISE_STD, NOISE_RELATIVE, NOISE_STD
 
 __all__ = ["update", "online_layers", "online_sfa_stack", "SCHEDULES"]
@@ -110,10 +123,10 @@ def online_sfa_stack(
     half_life: float = math.inf,
     window: int | None = None,
     solve_every: int = 10_000,
+    align: str = "match",
 ) -> nn.Sequential:
     """`torch_sfa.sfa_stack` with `OnlineSFA` layers (``half_life`` or ``window``,
-    ``solve_every``, Procrustes alignment): the same layers and the same batch fit, then
-    `update`."""
+    ``solve_every``, ``align``): the same layers and the same batch fit, then `update`."""
     owner = "online_sfa_stack"
     layers = check_int(owner, "layers", layers)
     out_features = check_int(owner, "out_features", out_features)
@@ -125,6 +138,7 @@ def online_sfa_stack(
     input_noise_relative = relative_mode(owner, "input_noise_relative", input_noise_relative)
     half_life = check_half_life(owner, "half_life", half_life)
     solve_every = check_int(owner, "solve_every", solve_every)
+    align = check_choice(owner, "align", align, ALIGNMENTS)
     if window is not None:
         window = check_int(owner, "window", window)
         if not math.isinf(half_life):
@@ -133,7 +147,12 @@ def online_sfa_stack(
 
     def sfa() -> OnlineSFA:
         return OnlineSFA(
-            out_features, clip=True, half_life=half_life, window=window, solve_every=solve_every
+            out_features,
+            clip=True,
+            half_life=half_life,
+            window=window,
+            solve_every=solve_every,
+            align=align,
         )
 
     def noise(i: int, std: float, relative: Relative) -> Noise:

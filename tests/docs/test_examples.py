@@ -87,6 +87,15 @@ def test_hsfa_pong_finds_the_paddle(tmp_path):
     check_figure(fig)
 
 
+def test_online_drift_recovers_where_frozen_features_do_not(tmp_path):
+    fig = tmp_path / "online.png"
+    argv = ["--envs", "16", "--steps", "500", "--blocks", "2", "--figure", str(fig)]
+    out = load("online_drift").main(argv)
+    assert out["frozen"] < out["before"] - 0.2  # the camera shift breaks the fitted features
+    assert out["online"] > 0.9 * out["before"]  # one sweep (2 layers x 1 block) later
+    check_figure(fig)
+
+
 def test_train_from_python_stops_and_resumes(tmp_path):
     out = load("train_from_python").main(["--out", str(tmp_path)])
     assert out["first"].get("interrupted") is True

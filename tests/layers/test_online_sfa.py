@@ -306,3 +306,32 @@ def test_update_refuses_an_unknown_schedule():
     stack = online_sfa_stack(layers=1).eval()
     with pytest.raises(ValueError, match="schedule"):
         update(stack, _signals().float(), schedule="random")
+
+
+def test_greedy_match_undoes_a_signed_permutation():
+    from torch_sfa.layers.online_sfa import _greedy_match
+
+    perm = torch.tensor([2, 0, 3, 1])
+    signs = torch.tensor([1.0, -1.0, -1.0, 1.0], dtype=torch.float64)
+    cross = torch.eye(4, dtype=torch.float64)[perm] * signs[:, None] * 0.9 + 0.01
+    order, sign = _greedy_match(cross)
+    assert torch.equal(order, torch.argsort(perm))
+    assert torch.equal(sign, signs[torch.argsort(perm)])
+
+
+def test_match_keeps_pure_sfa_features_in_their_previous_slots():
+    x = _stationary(n=4, t=3000, d=6)
+    kwargs = {"half_life": 8000.0, "solve_every": 10**9}
+    matched = ts.OnlineSFA(4, align="match", **kwargs).fit(x[:, :2000])
+    plain = ts.OnlineSFA(4, align="none", **kwargs).fit(x[:, :2000])
+    before = matched.projection.clone()
+    for m in (matched, plain):
+        m.update(x[:, 2000:]).solve()
+    # the same SFA solution, only reordered and flipped ...
+    _, cov, _ = matched._current()
+    gram = matched.projection.T @ cov @ plain.projection  # (K, K) output covariance
+    assert bool((gram.abs().amax(1) > 1 - 1e-9).all())  # each output is one plain output
+    # ... each in the slot of the previous output it resembles most
+    old_std = (before.T @ cov @ before).diagonal().sqrt()
+    same = (matched.projection.T @ cov @ before).diagonal() / old_std
+    assert bool((same > 0.9).all()), same

@@ -17,7 +17,7 @@ from .linalg import Moments, add_gram, symmetric
 from .sfa import _BLOCK_ELEMENTS, SFA, SFAStats
 
 #: how a new solution is matched to the previous one (see `OnlineSFA`)
-ALIGNMENTS = ("procrustes", "sign", "none")
+ALIGNMENTS = ("match", "procrustes", "sign", "none")
 
 
 class OnlineSFA(SFA):
@@ -44,13 +44,18 @@ class OnlineSFA(SFA):
     previous chunk to the first of this one is used, unless ``episode_starts[..., 0]`` is
     True or the number of sequences changed.
 
-    Feature identity across solves (``align``): ``"procrustes"`` (default) rotates the new
-    K outputs by the orthogonal matrix that best maps them onto the previous outputs on the
-    current statistics (orthogonal Procrustes on the cross-covariance), so the outputs stay
-    white and span the new slow subspace but change only as much as the data did; ``delta``
-    is then each output's mean squared difference, in the previous order rather than sorted.
-    ``"sign"`` keeps SFA's slowest-first order and flips each output whose correlation with
-    the previous output of the same index is negative; ``"none"`` uses SFA's sign rule.
+    Feature identity across solves (``align``), measured by the covariance of the new and
+    the previous outputs on the current statistics: ``"match"`` (default) keeps SFA's
+    solution and only reorders and flips it, each new output to the previous slot it
+    correlates with most (greedy on |r|), so every output stays one SFA feature and a
+    policy's input j keeps its meaning while the data change a little; ``"procrustes"``
+    rotates the K outputs by the orthogonal matrix that maps them best onto the previous
+    ones (they stay white and span the new slow subspace, and change least), which after a
+    large change mixes the new features to imitate stale ones (a paddle feature spread over
+    several outputs); ``"sign"`` keeps SFA's slowest-first order and flips each output
+    whose correlation with the previous output of the same index is negative; ``"none"``
+    uses SFA's sign rule. After "match" and "procrustes" ``delta`` follows the outputs'
+    order, so it is not sorted.
 
     Memory: two (D, D) float64 matrices, and per update one ``matmul_dtype`` copy of a time
     block of the chunk (blocks of about 8M elements, as in `SFA`). Cost per frame: two
@@ -66,7 +71,7 @@ class OnlineSFA(SFA):
         half_life: float = math.inf,
         window: int | None = None,
         solve_every: int = 10_000,
-        align: str = "procrustes",
+        align: str = "match",
         clip: bool = False,
         rank_tol: float = 1e-10,
         matmul_dtype: torch.dtype = torch.float64,
@@ -293,6 +298,11 @@ class OnlineSFA(SFA):
             sign[sign == 0] = 1
             self.projection = new * sign
             return
+        if self.align == "match":
+            order, sign = _greedy_match(cross)
+            self.projection = new[:, order] * sign
+            self.delta = self.delta[order]
+            return
         u, _, vh = torch.linalg.svd(cross)
         aligned = new @ (u @ vh)
         self.projection = aligned
@@ -324,6 +334,24 @@ class OnlineSFA(SFA):
             f"half_life={self.half_life:g}, solve_every={self.solve_every}, align={self.align!r}, "
             + super().extra_repr()
         )
+
+
+def _greedy_match(cross: Tensor) -> tuple[Tensor, Tensor]:
+    """For cross (K, K) = cov(new outputs, previous outputs): ``order`` (K,), the new output
+    for each previous slot, and its ``sign``, taking the pair of largest |cov| first (a loop
+    over the K features)."""
+    k = cross.shape[0]
+    left = cross.abs().clone()
+    order = torch.empty(k, dtype=torch.long, device=cross.device)
+    sign = torch.ones(k, dtype=cross.dtype, device=cross.device)
+    for _ in range(k):
+        i, j = divmod(int(left.argmax()), k)
+        order[j] = i
+        if cross[i, j] < 0:
+            sign[j] = -1
+        left[i, :] = -1
+        left[:, j] = -1
+    return order, sign
 
 
 def _stats_state(st: SFAStats) -> dict[str, Any]:
