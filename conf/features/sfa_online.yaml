@@ -1,8 +1,10 @@
 # The thesis stack with OnlineSFA layers (torch_sfa.online.online_sfa_stack): fitted like
 # features=sfa in the SFA phase, then learning online in the RL phase from `online.frames`
-# walk frames per generation (set online.frames > 0).  Each OnlineSFA forgets with a
-# half-life of `half_life` frames and re-solves every `solve_every` frames; the fitted data
-# count as the most recent half_life / ln 2 frames.  Results: docs/results.md, "Online SFA".
+# walk frames per generation (set online.frames > 0).  Each OnlineSFA keeps exactly the
+# last `window` frames (or forgets with a `half_life`, not both) and re-solves every
+# `solve_every` frames; with online.schedule=sweep and window = solve_every each solve is
+# batch SFA on the last block (the collect.frames of the batch fit), one layer at a time.
+# Results: docs/results.md, "Online SFA".
 defaults:
   - features_schema
   - /stack/online_sfa_stack_schema@stack
@@ -20,5 +22,7 @@ stack:
   degree: 2
   noise_std: null
   noise_relative: null
-  half_life: 96000.0
-  solve_every: 16000
+  half_life: null      # frames (null: inf); exclusive with window
+  window: 96000        # frames
+  solve_every: 96000   # frames
+  align: match         # match | procrustes | sign | none (torch_sfa.OnlineSFA)

@@ -30,3 +30,13 @@ def test_readme_hierarchical_example_runs():
     exec(compile(hsfa, str(README), "exec"), namespace)
     assert namespace["slow"].shape == (4, 300, 32)
     assert bool(torch.isfinite(namespace["slow"]).all())
+
+
+def test_readme_online_example_runs():
+    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), re.S)
+    namespace: dict = {}
+    exec(compile(blocks[0], str(README), "exec"), namespace)  # its imports
+    online = next(b for b in blocks if "online_sfa_stack" in b)
+    exec(compile(online, str(README), "exec"), namespace)
+    layers = namespace["online_layers"](namespace["stack"])
+    assert [m.solves for m in layers] == [2, 1, 1, 1, 1]  # the sweep refitted layer 1
