@@ -12,16 +12,25 @@ component) on a fresh analysis walk of the world the features face.
    stack and the online one (updating on a walk of the new world) measured every
    ``--every`` frames; recovery = the first count of frames after which every component
    is back to >= 0.9 of its pre-drift correlation.
-3. Throughput: ``update`` frames/s on one thread without solves, and the seconds of one
-   solve of the whole stack.
+3. Throughput: ``update`` frames/s on one thread without solves, per schedule, and the
+   seconds of one solve per layer.
+4. RL (``--parts rl``): ``train.py`` with the drift at ``--rl-drift-at`` and the online walk,
+   once with the frozen thesis stack (``features=sfa``, only measured) and once with
+   ``features=sfa_online`` (same seeds), into ``--rl-dir``/{frozen,online} (runs that have a
+   metrics.json are read, not rerun); prints the reward and the correlations per block of
+   episodes from their metrics.json.
 
     python benchmarks/results_online.py --image-size 10 --drift camera_x=1
+    python benchmarks/results_online.py --parts rl --rl-dir outputs/runs/online_drift
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -72,8 +81,15 @@ def main() -> None:
     ap.add_argument("--schedule", default="sweep", choices=("sweep", "cascade"))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--parts", default="stationary,drift,speed")
+    ap.add_argument("--rl-dir", default="outputs/runs/online_drift")
+    ap.add_argument("--rl-episodes", type=int, default=1000)
+    ap.add_argument("--rl-drift-at", type=int, default=300)
+    ap.add_argument("--rl-online-frames", type=int, default=48000)
     a = ap.parse_args()
     parts = set(a.parts.split(","))
+    if parts == {"rl"}:
+        rl_part(a)
+        return
     torch.set_num_threads(1)
 
     overrides = ["task=pong", f"task.image_size={a.image_size}", f"seed={a.seed}"]
@@ -166,6 +182,49 @@ def main() -> None:
             m.solve()
             solves.append(time.perf_counter() - t0)
         print(f"\nsolve seconds per layer (bottom-up): {', '.join(f'{t:.3f}' for t in solves)}")
+
+
+def rl_part(a: argparse.Namespace) -> None:
+    """Frozen and online features through train.py, side by side (see the docstring)."""
+    root = Path(a.rl_dir)
+    common = [
+        f"task.image_size={a.image_size}",
+        f"seed={a.seed}",
+        f"rl.episodes={a.rl_episodes}",
+        f"online.frames={a.rl_online_frames}",
+        f"task.drift.at_episode={a.rl_drift_at}",
+        *(f"task.drift.{d}" for d in a.drift),
+        "logging.progress=false",
+    ]
+    runs = {"frozen": "features=sfa", "online": "features=sfa_online"}
+    metrics = {}
+    for name, features in runs.items():
+        out = root / name
+        if not (out / "metrics.json").exists():
+            cmd = [sys.executable, "train.py", "task=pong", features, *common]
+            subprocess.run([*cmd, f"hydra.run.dir={out}"], cwd=ROOT, check=True)
+        metrics[name] = json.loads((out / "metrics.json").read_text())
+    per_gen = len(metrics["frozen"]["reward_curve"]) // len(
+        metrics["frozen"]["online_corr"]["ball_y"]
+    )
+    block = max(per_gen, a.rl_episodes // 10)
+    print(f"train.py {' '.join(common)}; drift at episode {a.rl_drift_at}")
+    cols = ["reward", "ball y |r|", "paddle |r|"]
+    head = " | ".join(f"{c} {n}" for c in cols for n in runs)
+    print(f"\n| episodes | {head} |\n|---|" + "---|" * (2 * len(cols)))
+    for start in range(0, a.rl_episodes, block):
+        row = [f"{start + 1}-{start + block}"]
+        for key in ("reward_curve",):
+            for name in runs:
+                curve = metrics[name][key][start : start + block]
+                row.append(f"{sum(curve) / len(curve):.3f}")
+        for comp in ("ball_y", "paddle_y"):
+            for name in runs:
+                corr = metrics[name]["online_corr"][comp][
+                    start // per_gen : (start + block) // per_gen
+                ]
+                row.append(f"{sum(corr) / len(corr):.3f}")
+        print("| " + " | ".join(row) + " |")
 
 
 if __name__ == "__main__":
