@@ -1,5 +1,6 @@
-"""Fit/forward layers: SFA, expansions, noise, whitening/PCA, FastICA, time frames, and the
-receptive fields of hierarchical SFA."""
+"""Fit/forward layers: SFA, expansions, noise, whitening/PCA, FastICA, time frames, temporal
+layers (differences, delays, an echo-state reservoir), and the receptive fields of
+hierarchical SFA."""
 
 from .base import FitLayer, NotFittedError, is_fittable
 from .expansion import PolynomialExpansion, QuadraticExpansion
@@ -8,6 +9,7 @@ from .fields import JoinFields, Switchboard
 from .ica import FastICA
 from .noise import Noise
 from .sfa import SFA
+from .temporal import Difference, EchoState, TimeDelay
 from .timeframes import TimeFrames
 from .whitening import PCA, Whitening
 
@@ -23,6 +25,9 @@ __all__ = [
     "PCA",
     "FastICA",
     "TimeFrames",
+    "Difference",
+    "TimeDelay",
+    "EchoState",
     "Switchboard",
     "JoinFields",
     "FieldSFA",
