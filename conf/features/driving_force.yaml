@@ -9,4 +9,5 @@ k: all
 select: first
 standardize: true
 rl_noise_std: 0.0
+deltas: false         # true: the policy also sees y_t - y_(t-1) of its k features (2k inputs)
 stack: null

@@ -62,9 +62,7 @@ def test_difference_without_starts_and_marks():
     assert torch.allclose(d[:, 1:], x[:, 1:] - x[:, :-1])
     starts = torch.zeros(3, 7, dtype=torch.bool)
     starts[1, 3] = True
-    marked = torch_sfa.Difference().transform_starts(starts)
-    assert marked[1].tolist() == [False, False, False, True, True, False, False]
-    assert not marked[0].any()
+    assert torch.equal(torch_sfa.Difference().transform_starts(starts), starts)
 
 
 def test_difference_steps_equal_sequence():
@@ -117,8 +115,7 @@ def test_time_delay_closed_form_repeats_episode_first_step():
     assert y[0].tolist() == [[float(v) for v in row] for row in expected]
     gap2 = torch_sfa.TimeDelay(frames=2, gap=2)(x, episode_starts=starts)
     assert gap2[0, :, 0].tolist() == [0.0, 0.0, 0.0, 1.0, 4.0, 4.0, 4.0, 5.0]
-    marked = torch_sfa.TimeDelay(3, 1).transform_starts(starts)
-    assert marked[0].tolist() == [False] * 4 + [True] * 3 + [False]
+    assert torch.equal(torch_sfa.TimeDelay(3, 1).transform_starts(starts), starts)
 
 
 def test_time_delay_steps_equal_sequence():

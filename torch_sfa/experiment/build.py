@@ -19,6 +19,7 @@ import dataclasses
 import functools
 import inspect
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -194,15 +195,39 @@ def build_features(
                 f"is larger than the {out} features fitted (features.stack.out_features={out})",
             )
         del probe
+    k, select = settings.k, settings.select.value
+    if settings.deltas:
+        stack = _with_deltas(stack, k)
+        k, select = "all", "first"
     return Features(
         name=settings.name,
         source=settings.source.value,
-        k=settings.k,
-        select=settings.select.value,
+        k=k,
+        select=select,
         standardize=settings.standardize,
         rl_noise_std=float(settings.rl_noise_std),
         stack=stack,
+        deltas=settings.deltas,
     )
+
+
+def _with_deltas(stack: Callable[[int], nn.Module] | None, k: int | str) -> Any:
+    """``features.deltas``: the stack, then its first k outputs (an SFA stack's k slowest,
+    the driving force's first k), then `Difference`: the policy sees y_t and y_t - y_(t-1)
+    (0 at an episode's first step), standardized like any output."""
+    from torch_sfa.layers import Difference
+    from torch_sfa.layers.temporal import FirstFeatures
+
+    if k == "auto":
+        why = "needs features.k an integer or all: the k columns are chosen before the analysis"
+        raise ConfigError("features.deltas", True, why)
+
+    def with_deltas(s: int) -> nn.Module:
+        mods = [] if stack is None else [stack(s)]
+        mods += [FirstFeatures(k)] if isinstance(k, int) else []
+        return nn.Sequential(*mods, Difference("both"))
+
+    return with_deltas
 
 
 def _with_image_shape(factory: Any, source: str, frame_shape: tuple[int, ...] | None) -> Any:
@@ -290,15 +315,16 @@ def build(cfg: DictConfig) -> Experiment:
     task = build_task(cfg.task)
     features = build_features(cfg.features, seed, task.frame_shape)
     optimizer, optimizer_name = build_optimizer(cfg.optimizer, rl.runs, seed)
-    if features.stack is None and isinstance(features.k, int):
+    k = cfg.features.k  # before features.deltas made it all
+    if cfg.features.stack is None and isinstance(k, int):
         width = (
             math.prod(task.frame_shape)
             if features.source == "frames"
             else len(task.driving_force_names)
         )
-        if features.k > width:
+        if k > width:
             raise ConfigError(
-                "features.k", features.k, f"is larger than the {width} inputs ({features.source})"
+                "features.k", k, f"is larger than the {width} inputs ({features.source})"
             )
     if rl.max_steps is None and not isinstance(getattr(task.params, "max_steps", None), int):
         why = f"must be set: the {task.name} params have no max_steps to cap the rollouts"

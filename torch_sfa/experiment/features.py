@@ -5,6 +5,10 @@ SFA outputs already have unit variance, but the driving force and raw pixels do 
 LinearPolicy searched with an isotropic FEM start needs inputs of similar scale. Per-column
 scaling (not whitening) keeps each column's meaning, so the correlation table still names
 driving-force components.
+
+A stack with temporal layers (`torch_sfa.layers.temporal`: differences, delays, a
+reservoir) keeps per-episode state in rollouts: ``begin_episodes(n)``, then ``step(x, rows)``
+once per time step (what `torch_sfa.rl.rollout` calls).
 """
 
 from __future__ import annotations
@@ -44,13 +48,41 @@ class PolicyFeatures(nn.Module):
         self.register_buffer("std", std.clone())
         self.noise_std = check_noise_std(noise_std)
         self.generator: torch.Generator | None = None
+        self._layers: list[nn.Module] | None = None  # the stack's leaves, if any is temporal
+        self._states: list[Any] = []
+        self._episodes = 0
 
     @property
     def out_features(self) -> int:
         return int(self.index.numel())
 
     def forward(self, x: Tensor) -> Tensor:
-        y = self.stack(x)
+        """Whole sequences (..., T, D), or single steps (N, D) of a stack without temporal
+        layers."""
+        return self._select(self.stack(x))
+
+    def begin_episodes(self, n: int) -> None:
+        """Start ``n`` episodes: the temporal layers' states are reset (to their state
+        before an episode's first step)."""
+        from torch_sfa.fitting import leaves
+        from torch_sfa.layers.temporal import is_temporal
+
+        layers = leaves(self.stack)
+        self._layers = layers if any(is_temporal(m) for m in layers) else None
+        self._states = [None] * len(layers)
+        self._episodes = int(n)
+
+    def step(self, x: Tensor, rows: Tensor | None = None) -> Tensor:
+        """One time step (M, D) of the episodes ``rows`` (M,) of those begun (None: all of
+        them, in order) -> (M, k); without temporal layers, ``forward``."""
+        if self._layers is None:
+            return self(x)
+        from torch_sfa.layers.temporal import step_layers
+
+        y, _ = step_layers(self._layers, x, self._states, rows, self._episodes)
+        return self._select(y)
+
+    def _select(self, y: Tensor) -> Tensor:
         y = (y.index_select(-1, self.index) - self.mean) / self.std
         if self.noise_std > 0:
             noise = torch.randn(y.shape, generator=self.generator, device=y.device, dtype=y.dtype)

@@ -135,6 +135,8 @@ class FeaturesConfig:
     ``k``: an integer >= 1, ``auto`` (outputs slower than the slowest non-constant input,
     thesis section 4.1) or ``all`` (OmegaConf has no unions: checked in ``__post_init__``).
     ``stack``: null, or a stack schema with ``_target_`` (built with the derived seed).
+    ``deltas``: the policy sees the k features and their time differences (2k inputs;
+    ``build`` appends `FirstFeatures(k)` and `Difference` to the stack).
     """
 
     name: str = "custom"
@@ -143,6 +145,7 @@ class FeaturesConfig:
     select: Select = Select.slowest
     standardize: bool = True
     rl_noise_std: float = 0.0
+    deltas: bool = False
     stack: Any = None
 
     def __post_init__(self) -> None:
@@ -320,9 +323,15 @@ def stack_factories() -> tuple[Any, ...]:
     """The stack factories a ``features`` config can name: each gets a schema
     ``stack/<name>_schema`` (a features YAML puts it at ``stack``). A new feature pipeline is
     one factory here and one ``conf/features/*.yaml``."""
-    from torch_sfa import stacks
+    from torch_sfa import stacks, temporal_stacks
 
-    return (stacks.sfa_stack, stacks.pca_stack, stacks.pca_ica_stack, stacks.hsfa_stack)
+    return (
+        stacks.sfa_stack,
+        stacks.pca_stack,
+        stacks.pca_ica_stack,
+        stacks.hsfa_stack,
+        temporal_stacks.temporal_sfa_stack,
+    )
 
 
 def register_configs() -> None:

@@ -95,6 +95,7 @@ class Features:
     standardize: bool
     rl_noise_std: float
     stack: Callable[[int], nn.Module] | None
+    deltas: bool = False  # the stack ends with FirstFeatures(k), Difference (k: all, first)
 
 
 @dataclass(frozen=True)

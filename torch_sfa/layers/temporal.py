@@ -8,9 +8,14 @@ Each runs two ways that agree (tested):
   start (``episode_starts[..., t]`` True): a difference is 0 there, a delay repeats the
   episode's first step, the reservoir starts from the zero state. `torch_sfa.fit` calls
   ``forward(x)`` without the starts, so within a fit these layers run through episode
-  starts; ``transform_starts`` then marks every output step whose difference with the step
-  before could mix two episodes, so the next SFA drops those differences (what `TimeFrames`
-  does). ``takes_episode_starts`` flags that a fit could hand the starts over instead.
+  starts; ``transform_starts`` leaves the starts as they are, so the next SFA drops
+  only the difference at each start and keeps those after it. A step that mixes two
+  episodes (a difference across the start, a window holding frames of both) then differs
+  a lot from its successor and comes out fast, not slow. (Marking those steps as starts
+  too, as `TimeFrames` does, removes every difference they take part in: on Pong, SFA
+  after `Difference` then returned the rare mixed steps as its slowest features, each
+  |r| <= 0.05 with the game state.) ``takes_episode_starts`` flags that a fit could hand
+  the starts over instead.
 - ``step(x (N, D), state) -> (y (N, D'), state)``: one time step of N episodes, for
   rollouts (`step_layers`); ``initial_state(x)`` is the state before an episode's first
   step. States are tuples of tensors whose first dim is the episode, so a caller can keep
@@ -30,6 +35,7 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
+from ..errors import ArgumentError
 from ..seeding import seeded_generator
 from .arguments import (
     check_choice,
@@ -86,14 +92,6 @@ def _episode_first(starts: Tensor | None, shape: tuple[int, ...], device: Any) -
     return marked.cummax(-1).values
 
 
-def _mark_window(starts: Tensor, reach: int) -> Tensor:
-    """``starts`` spread ``reach`` steps forward: t marked when a start lies in [t-reach, t]."""
-    if reach == 0:
-        return starts
-    padded = torch.nn.functional.pad(starts.to(torch.uint8), (reach, 0))
-    return padded.unfold(-1, reach + 1, 1).amax(-1).bool()
-
-
 class Difference(nn.Module):
     """Frame differences: ``[x_t, x_t - x_(t-1)]`` (``mode="both"``, shape (..., T, 2D)) or
     ``x_t - x_(t-1)`` alone (``mode="difference"``, (..., T, D)).
@@ -123,9 +121,8 @@ class Difference(nn.Module):
         return self._out(x, d)
 
     def transform_starts(self, starts: Tensor) -> Tensor:
-        """Output steps t with a start at t or t-1: y_t - y_(t-1) mixes episodes there when
-        the forward did not see the starts."""
-        return _mark_window(starts, 1)
+        """Unchanged (see the module docstring)."""
+        return starts
 
     def initial_state(self, x: Tensor) -> State:
         return (torch.zeros_like(x), torch.zeros(x.shape[0], dtype=torch.bool, device=x.device))
@@ -175,9 +172,8 @@ class TimeDelay(nn.Module):
         return torch.cat(parts, -1)
 
     def transform_starts(self, starts: Tensor) -> Tensor:
-        """Output steps t with a start in [t - reach, t]: their window, or the window before
-        it, mixes episodes when the forward did not see the starts."""
-        return _mark_window(starts, self.reach)
+        """Unchanged (see the module docstring)."""
+        return starts
 
     def initial_state(self, x: Tensor) -> State:
         n, d = x.shape
@@ -244,7 +240,7 @@ class EchoState(FitLayer):
         self.input_scaling = check_positive(name, "input_scaling", input_scaling)
         self.leak_rate = check_positive(name, "leak_rate", leak_rate)
         if self.leak_rate > 1:
-            raise _argument_error(name, "leak_rate", leak_rate, "must be in (0, 1]")
+            raise ArgumentError(name, "leak_rate", leak_rate, "must be in (0, 1]")
         self.bias_scaling = check_nonnegative(name, "bias_scaling", bias_scaling)
         self.include_input = bool(include_input)
         self.seed = check_seed(name, "seed", seed)
@@ -335,12 +331,6 @@ class EchoState(FitLayer):
             f"input_scaling={self.input_scaling}, leak_rate={self.leak_rate}, "
             f"seed={self.seed}, {super().extra_repr()}"
         )
-
-
-def _argument_error(owner: str, name: str, value: Any, why: str) -> Exception:
-    from ..errors import ArgumentError
-
-    return ArgumentError(owner, name, value, why)
 
 
 class FirstFeatures(nn.Module):

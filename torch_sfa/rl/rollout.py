@@ -40,6 +40,11 @@ def rollout(
     env's ``active`` mask and drop out of the feature and policy computation (the env steps
     only the active ones), so a generation costs what its episodes cost; reward counts only
     while active; stops when all are done or after ``max_steps``.
+
+    Features with state over time (temporal layers: `torch_sfa.layers.temporal`) step once
+    per env step: an object with ``begin_episodes(N)`` and ``step(x, rows)`` (e.g.
+    ``PolicyFeatures``) gets those calls, an nn.Module holding temporal layers runs through
+    `step_layers`; each episode's state starts at the reset and stays with its row.
     """
     if params.ndim != 3:
         raise ValueError(f"rollout: params must have shape (R, P, n), got {tuple(params.shape)}")
@@ -54,7 +59,7 @@ def rollout(
         raise ValueError(f"rollout: source must be 'frames' or 'driving_force', got {source!r}")
     if isinstance(max_steps, bool) or int(max_steps) < 1:
         raise ValueError(f"rollout: max_steps must be >= 1, got {max_steps}")
-    feat = features if features is not None else (lambda x: x)
+    feat = _stepper(features, N)
     device = getattr(env, "device", params.device)
     with torch.no_grad():
         obs, _ = env.reset(seed=seed)
@@ -67,7 +72,8 @@ def rollout(
         for _ in range(int(max_steps)):
             x = obs.reshape(N, -1) if source == "frames" else env.driving_force
             m = idx.numel()
-            f = feat(x if m == N else x[idx])  # features of the active episodes only
+            # features of the active episodes only
+            f = feat(x, None) if m == N else feat(x[idx], idx)
             if f.ndim != 2 or f.shape[0] != m:
                 raise ValueError(
                     f"rollout: features must map ({m}, D) to ({m}, k), got {tuple(f.shape)}"
@@ -85,6 +91,25 @@ def rollout(
                 break
             idx = active.nonzero().squeeze(1)
     return RolloutResult(returns.reshape(R, P), lengths.reshape(R, P), steps)
+
+
+def _stepper(features: Any, n: int) -> Callable[[Tensor, Tensor | None], Tensor]:
+    """``features`` as ``f(x (M, D), rows (M,) | None) -> (M, k)`` for n episodes begun now."""
+    if features is None:
+        return lambda x, rows: x
+    begin = getattr(features, "begin_episodes", None)
+    if callable(begin) and callable(getattr(features, "step", None)):
+        begin(n)
+        return features.step
+    if isinstance(features, torch.nn.Module):
+        from torch_sfa.fitting import leaves
+        from torch_sfa.layers.temporal import is_temporal, step_layers
+
+        layers = leaves(features)
+        if any(is_temporal(m) for m in layers):
+            states: list[Any] = [None] * len(layers)
+            return lambda x, rows: step_layers(layers, x, states, rows, n)[0]
+    return lambda x, rows: features(x)
 
 
 def _default_policy(k: int, n: int) -> LinearPolicy:
