@@ -11,7 +11,7 @@ import torch
 
 import torch_sfa
 from torch_sfa.errors import ArgumentError
-from torch_sfa.layers.temporal import FirstFeatures, is_temporal, step_layers
+from torch_sfa.layers.temporal import FirstFeatures, is_temporal, run_with_starts, step_layers
 
 
 def _r2(states: torch.Tensor, target: torch.Tensor) -> float:
@@ -272,3 +272,14 @@ def test_step_layers_keeps_finished_rows():
     full = torch_sfa.Difference()(x)[..., :3]
     assert torch.allclose(out[[0, 2]], full[[0, 2]])
     assert torch.allclose(out[1, :3], full[1, :3])
+
+
+def test_run_with_starts_hands_the_starts_to_temporal_layers():
+    x = torch.randn(2, 8, 3, dtype=torch.float64)
+    starts = torch.zeros(2, 8, dtype=torch.bool)
+    starts[0, 5] = True
+    layers = [torch_sfa.Difference(), FirstFeatures(4), torch_sfa.TimeDelay(2)]
+    y = run_with_starts(layers, x, starts)
+    d = torch_sfa.Difference()(x, episode_starts=starts)[..., :4]
+    assert torch.equal(y, torch_sfa.TimeDelay(2)(d, episode_starts=starts))
+    assert torch.equal(run_with_starts(layers, x, None), torch.nn.Sequential(*layers)(x))

@@ -56,6 +56,7 @@ __all__ = [
     "FirstFeatures",
     "is_temporal",
     "step_layers",
+    "run_with_starts",
 ]
 
 
@@ -382,3 +383,17 @@ def step_layers(
             full = tuple(s.index_copy(0, rows, p) for s, p in zip(full, part, strict=True))
         states[i] = full
     return x, states
+
+
+def run_with_starts(layers: Sequence[nn.Module], x: Tensor, starts: Tensor | None) -> Tensor:
+    """``x`` (..., T, D) through ``layers`` in order, handing the episode starts to every
+    layer with ``takes_episode_starts`` (what a forward inside `torch_sfa.fit` or the
+    experiment's analysis does not do) and carrying them along ``transform_starts``."""
+    for layer in layers:
+        if starts is not None and getattr(layer, "takes_episode_starts", False):
+            x = layer(x, episode_starts=starts)
+        else:
+            x = layer(x)
+        if starts is not None and hasattr(layer, "transform_starts"):
+            starts = layer.transform_starts(starts)
+    return x

@@ -1,0 +1,86 @@
+"""Temporal features through the config (issue 15): features=temporal_sfa, features.deltas,
+the beyond_* presets and their driving-force baselines; bad values name their key."""
+
+from __future__ import annotations
+
+import pytest
+from omegaconf import open_dict
+from torch import nn
+
+from torch_sfa.errors import ConfigError
+from torch_sfa.experiment import build
+from torch_sfa.layers import Difference, EchoState, TimeDelay
+from torch_sfa.layers.temporal import FirstFeatures
+
+from .conftest import compose_cfg
+
+PRESETS = ("beyond_cartpole", "beyond_pong_hard", "beyond_pong_easy")
+
+
+def validate(*overrides: str):
+    cfg = compose_cfg(list(overrides))
+    with open_dict(cfg):
+        cfg.paths.output_dir = "unused"
+    return build(cfg)
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+@pytest.mark.parametrize("baseline", [False, True])
+def test_beyond_presets_compose_and_build_with_their_baseline(preset, baseline):
+    extra = ["features=driving_force"] if baseline else []
+    exp = validate(f"experiment={preset}", *extra)
+    assert (exp.rl.runs, exp.rl.episodes) == (100, 5000)  # the thesis budget
+    assert exp.task.name == {"beyond_cartpole": "cartpole"}.get(preset, "pong")
+    if baseline:
+        assert exp.features.name == "driving_force" and exp.features.source == "driving_force"
+    else:
+        assert exp.features.source == "frames"
+    exp.features.stack(0) if exp.features.stack is not None else None
+
+
+def test_temporal_sfa_places_the_layer():
+    def stack(*overrides: str) -> nn.Sequential:
+        exp = validate("features=temporal_sfa", "task.image_size=5", *overrides)
+        return exp.features.stack(0)
+
+    assert isinstance(stack()[1], Difference)
+    assert isinstance(stack("features.stack.temporal=delay")[1], TimeDelay)
+    esn = stack("features.stack.temporal=echo_state", "features.stack.at=first_sfa")
+    assert isinstance(esn[2], EchoState) and esn[2].seed == 5  # seed 0 + 5 layers
+    assert len(stack("features.stack.temporal=none")) == 14  # sfa_stack itself
+
+
+def test_deltas_append_first_features_and_difference():
+    exp = validate("features=sfa", "features.deltas=true", "features.k=6")
+    assert (exp.features.k, exp.features.select, exp.features.deltas) == ("all", "first", True)
+    s = exp.features.stack(0)
+    assert isinstance(s[-2], FirstFeatures) and s[-2].k == 6 and isinstance(s[-1], Difference)
+    df = validate("features=driving_force", "features.deltas=true").features.stack(0)
+    assert [type(m) for m in df] == [Difference]
+
+
+@pytest.mark.parametrize(
+    ("overrides", "key"),
+    [
+        (["features=sfa", "features.deltas=true", "features.k=auto"], "features.deltas"),
+        (["features=driving_force", "features.deltas=true", "features.k=9"], "features.k"),
+        (["features=temporal_sfa", "features.stack.temporal=lstm"], "features.stack.temporal"),
+        (["features=temporal_sfa", "features.stack.at=top"], "features.stack.at"),
+        (["features=temporal_sfa", "features.stack.frames=0"], "features.stack.frames"),
+        (["features=temporal_sfa", "features.stack.leak_rate=1.5"], "features.stack.leak_rate"),
+        (["features=temporal_sfa", "features.stack.units=0"], "features.stack.units"),
+        (
+            ["features=temporal_sfa", "features.stack.input_scaling=0"],
+            "features.stack.input_scaling",
+        ),
+    ],
+)
+def test_bad_temporal_values_name_the_key(overrides, key):
+    with pytest.raises(ConfigError) as err:
+        validate(*overrides)
+    assert err.value.key == key
+
+
+def test_deltas_type_error_names_the_key():
+    with pytest.raises(Exception, match="deltas"):
+        validate("features=sfa", "features.deltas=maybe")
