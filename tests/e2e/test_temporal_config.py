@@ -34,8 +34,9 @@ def test_beyond_presets_compose_and_build_with_their_baseline(preset, baseline):
     if baseline:
         assert exp.features.name == "driving_force" and exp.features.source == "driving_force"
     else:
-        assert exp.features.source == "frames"
-    exp.features.stack(0) if exp.features.stack is not None else None
+        assert exp.features.source == "frames" and exp.features.name == "sfa"
+    assert exp.features.deltas  # the baseline sees the state's differences too
+    assert isinstance(exp.features.stack(0)[-1], Difference)
 
 
 def test_temporal_sfa_places_the_layer():
