@@ -17,7 +17,7 @@ from torch_sfa.online import online_layers
 ONLINE = (
     "features=sfa_online",
     "features.stack.solve_every=64",
-    "features.stack.half_life=400",
+    "features.stack.window=64",
     "online.frames=160",
     "online.envs=4",
     "task.drift.at_episode=3",
