@@ -319,6 +319,17 @@ def test_greedy_match_undoes_a_signed_permutation():
     assert torch.equal(sign, signs[torch.argsort(perm)])
 
 
+def test_greedy_match_fills_unmatched_slots_slowest_first():
+    from torch_sfa.layers.online_sfa import _greedy_match
+
+    corr = torch.zeros(4, 4, dtype=torch.float64)
+    corr[3, 1] = -0.9  # new output 3 is the previous slot 1, flipped; the rest is new
+    free = torch.tensor([2, 0, 1, 3])  # previous slots by slowness: 2 was the slowest
+    order, sign = _greedy_match(corr, free)
+    assert order.tolist() == [1, 3, 0, 2]  # slot 2 <- new 0 (slowest), slot 0 <- new 1, ...
+    assert sign.tolist() == [1, -1, 1, 1]
+
+
 def test_match_keeps_pure_sfa_features_in_their_previous_slots():
     x = _stationary(n=4, t=3000, d=6)
     kwargs = {"half_life": 8000.0, "solve_every": 10**9}

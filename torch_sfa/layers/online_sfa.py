@@ -47,19 +47,22 @@ class OnlineSFA(SFA):
     Feature identity across solves (``align``), measured by the covariance of the new and
     the previous outputs on the current statistics: ``"match"`` (default) keeps SFA's
     solution and only reorders and flips it, each new output to the previous slot it
-    correlates with most (greedy on |r|), so every output stays one SFA feature and a
-    policy's input j keeps its meaning while the data change a little; ``"procrustes"``
-    rotates the K outputs by the orthogonal matrix that maps them best onto the previous
-    ones (they stay white and span the new slow subspace, and change least), which after a
-    large change mixes the new features to imitate stale ones (a paddle feature spread over
-    several outputs); ``"sign"`` keeps SFA's slowest-first order and flips each output
+    correlates with most (greedy on |r|, pairs of |r| >= 0.5), so every output stays one
+    SFA feature and a policy's input j keeps its meaning while the data change a little;
+    new outputs like no previous one (after a drift) fill the slots left slowest first, so
+    the slots a policy reads (the slowest at fit time) get the new slowest features;
+    ``"procrustes"`` rotates the K outputs by the orthogonal matrix that maps them best
+    onto the previous ones (they stay white, span the new slow subspace and change least),
+    which after a large change mixes the new features to imitate stale ones (a feature
+    spread over several outputs); ``"sign"`` keeps SFA's slowest-first order and flips each output
     whose correlation with the previous output of the same index is negative; ``"none"``
     uses SFA's sign rule. After "match" and "procrustes" ``delta`` follows the outputs'
     order, so it is not sorted.
 
-    Memory: two (D, D) float64 matrices, and per update one ``matmul_dtype`` copy of a time
-    block of the chunk (blocks of about 8M elements, as in `SFA`). Cost per frame: two
-    rank-one halves of a (D, D) product; a solve is SFA's solve (an eigendecomposition of
+    Memory: two (D, D) float64 matrices (per kept block in window mode), and per update
+    one ``matmul_dtype`` copy of a time block of the chunk (about 8M elements, as in
+    `SFA`). Cost per frame: two halves of (D, D) products; a solve is SFA's solve (an
+    eigendecomposition of
     (D, D)). State: the fitted buffers, plus the statistics as the module's extra state, so
     ``state_dict`` round trips resume online learning exactly.
     """
@@ -165,7 +168,7 @@ class OnlineSFA(SFA):
         if self._stats is None and not self._blocks:
             raise ValueError(f"{name}: nothing to solve: no data was given to update or fit")
         with fitting_mode():
-            previous = (self.mean, self.projection) if self.is_fitted else None
+            previous = (self.mean, self.projection, self.delta) if self.is_fitted else None
             if self.window is not None:
                 if self._stats is not None:  # the current block is finished
                     self._blocks.append(self._stats)
@@ -286,7 +289,9 @@ class OnlineSFA(SFA):
         mom.shift = mom.shift + m
         mom.sum = torch.zeros_like(mom.sum)
 
-    def _align_to(self, old_mean: Tensor, old_projection: Tensor) -> None:
+    def _align_to(
+        self, old_mean: Tensor, old_projection: Tensor, old_delta: Tensor | None = None
+    ) -> None:
         """Match the new solution to the previous one (see ``align``)."""
         new = self.projection
         if self.align == "none" or old_projection.shape != new.shape:
@@ -299,7 +304,9 @@ class OnlineSFA(SFA):
             self.projection = new * sign
             return
         if self.align == "match":
-            order, sign = _greedy_match(cross)
+            old_std = (old_projection.T @ cov @ old_projection).diagonal().clamp_min(1e-300)
+            slots = None if old_delta is None else old_delta.argsort()
+            order, sign = _greedy_match(cross / old_std.sqrt(), slots)
             self.projection = new[:, order] * sign
             self.delta = self.delta[order]
             return
@@ -336,21 +343,38 @@ class OnlineSFA(SFA):
         )
 
 
-def _greedy_match(cross: Tensor) -> tuple[Tensor, Tensor]:
-    """For cross (K, K) = cov(new outputs, previous outputs): ``order`` (K,), the new output
-    for each previous slot, and its ``sign``, taking the pair of largest |cov| first (a loop
-    over the K features)."""
-    k = cross.shape[0]
-    left = cross.abs().clone()
-    order = torch.empty(k, dtype=torch.long, device=cross.device)
-    sign = torch.ones(k, dtype=cross.dtype, device=cross.device)
+#: "match" pairs a new output with a previous slot only above this |correlation|
+MATCH_MIN_CORR = 0.5
+
+
+def _greedy_match(corr: Tensor, free_slots: Tensor | None = None) -> tuple[Tensor, Tensor]:
+    """For corr (K, K), the correlation of the new outputs (rows, slowest first) with the
+    previous ones (columns): ``order`` (K,), the new output for each previous slot, and its
+    ``sign``. Pairs of |corr| >= MATCH_MIN_CORR are taken largest first; the new outputs
+    left (no longer like any previous one, e.g. after a drift) fill the slots left in
+    slowness order, slowest into the previous slowest (``free_slots``: the slots in
+    ascending previous delta; None: slot order). A loop over the K features."""
+    k = corr.shape[0]
+    left = corr.abs().clone()
+    order = torch.full((k,), -1, dtype=torch.long, device=corr.device)
+    sign = torch.ones(k, dtype=corr.dtype, device=corr.device)
+    taken = torch.zeros(k, dtype=torch.bool, device=corr.device)
     for _ in range(k):
-        i, j = divmod(int(left.argmax()), k)
+        best = int(left.argmax())
+        i, j = divmod(best, k)
+        if float(left[i, j]) < MATCH_MIN_CORR:
+            break
         order[j] = i
-        if cross[i, j] < 0:
+        taken[i] = True
+        if corr[i, j] < 0:
             sign[j] = -1
         left[i, :] = -1
         left[:, j] = -1
+    slots = torch.arange(k, device=corr.device) if free_slots is None else free_slots
+    rest = iter(int(i) for i in (~taken).nonzero().squeeze(1))
+    for j in slots.tolist():
+        if order[j] < 0:
+            order[j] = next(rest)
     return order, sign
 
 
