@@ -12,6 +12,8 @@ component) on a fresh analysis walk of the world the features face.
    stack and the online one (updating on a walk of the new world) measured every
    ``--every`` frames; recovery = the first count of frames after which every component
    is back to >= 0.9 of its pre-drift correlation.
+   ``--parts spread``: batch stacks fitted on five different walks of the same world, the
+   sampling spread an online stack's fluctuations compare with.
 3. Throughput: ``update`` frames/s on one thread without solves, per schedule, and the
    seconds of one solve per layer.
 4. RL (``--parts rl``): ``train.py`` with the drift at ``--rl-drift-at`` and the online walk,
@@ -135,6 +137,13 @@ def main() -> None:
     before = table_corr(batch, fresh, names)
     print(f"batch SFA: {fmt(before)}")
 
+    if "spread" in parts:  # the sampling spread of a batch fit: other walks of one world
+        print("\n| batch stack fitted on the walk | corr |\n|---|---|")
+        for tag in ("collect", "online-b1", "online-b2", "online-b3", "online-b4"):
+            data = walk(task, exp.collect.frames, tag)
+            stack = ts.fit(ts.sfa_stack(seed=a.seed), data.inputs, episode_starts=data.starts)
+            print(f"| {tag} | {fmt(table_corr(stack, fresh, names))} |")
+
     if "stationary" in parts:
         more = walk(task, a.frames, "online")
         stack = online()
@@ -163,19 +172,33 @@ def main() -> None:
         more = walk(task, envs * 500, "speed")
         steps = range(0, more.inputs.shape[1], a.steps)
         chunks = [(more.inputs[:, t : t + a.steps], more.starts[:, t : t + a.steps]) for t in steps]
-        print("\n| schedule | update frames/s (1 thread, median) |\n|---|---|")
-        for schedule in ("cascade", "sweep"):
-            stack = online()
-            for m in online_layers(stack):
-                m.solve_every = 10**12  # time the accumulation alone
+        frames = envs * a.steps
+
+        def median_time(stack, schedule: str) -> float:
             update(stack, *chunks[0], schedule=schedule)  # warm-up
             times = []
             for x, s in chunks[1:]:
                 t0 = time.perf_counter()
                 update(stack, x, s, schedule=schedule)
                 times.append(time.perf_counter() - t0)
-            per = sorted(times)[len(times) // 2]
-            print(f"| {schedule} | {envs * a.steps / per:,.0f} |")
+            return sorted(times)[len(times) // 2]
+
+        stack = online()
+        layers = online_layers(stack)
+        for m in layers:
+            m.solve_every = 10**12  # time the accumulation alone
+        cascade = median_time(stack, "cascade")
+        turns = []
+        for k in range(len(layers)):  # layer k's turn: it has the fewest solves
+            for i, m in enumerate(layers):
+                m.solves = 1 if i == k else 2
+            turns.append(median_time(stack, "sweep"))
+        sweep = len(turns) / sum(1 / (frames / t) for t in turns)
+        print("\n| schedule | update frames/s (1 thread, median chunk) |\n|---|---|")
+        print(f"| cascade (every layer, every chunk) | {frames / cascade:,.0f} |")
+        for k, t in enumerate(turns):
+            print(f"| sweep, layer {k + 1}'s turn | {frames / t:,.0f} |")
+        print(f"| sweep, over a whole sweep (equal frames per turn) | {sweep:,.0f} |")
         solves = []
         for m in online_layers(stack):
             t0 = time.perf_counter()

@@ -17,3 +17,7 @@ walk:                # the SFA phase's random walk (torch_sfa.envs.RandomWalk se
   retarget_prob: 0.2 # cleanly at every image size (docs/results.md, table 4.1)
   aim_prob: 0.2      # torch_sfa.envs.AimedWalk: on 20% of the approaches the paddle goes to
   aim_spread: 10.0   # the ball (+-10 units), so rallies fill the right half of the court
+drift:               # the world changes in the RL phase (docs/results.md, "Online SFA"): from
+  at_episode: null   # this RL episode on, every field set here replaces the one above, e.g.
+                     # task.drift.at_episode=300 task.drift.camera_x=1 (camera_x / camera_y:
+                     # the picture moved by whole pixels; court_brightness: a grey court)
