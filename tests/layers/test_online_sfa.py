@@ -231,6 +231,10 @@ def test_update_errors():
     online.update(_signals())
     with pytest.raises(ValueError, match="width changed"):
         online.update(_signals(d=5))
+    windowed = ts.OnlineSFA(2, window=400, solve_every=200).update(_signals(t=50))
+    assert windowed._stats is None  # solved: the block moved to the window
+    with pytest.raises(ValueError, match="width changed"):
+        windowed.update(_signals(d=5))
     with pytest.raises(ValueError, match="episode"):
         online.update(_signals(), torch.zeros(3, 3, dtype=torch.bool))
 

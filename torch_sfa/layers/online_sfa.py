@@ -142,9 +142,10 @@ class OnlineSFA(SFA):
         name = type(self).__name__
         x = check_data(name, chunk, min_time=1)
         starts = check_starts(name, episode_starts, x)
-        if self._stats is not None and self._stats.width != x.shape[-1]:
+        held = self._stats or (self._blocks[-1] if self._blocks else None)
+        if held is not None and held.width != x.shape[-1]:
             raise ValueError(
-                f"{name}: chunk width changed: expected {self._stats.width} features "
+                f"{name}: chunk width changed: expected {held.width} features "
                 f"(dim -1) as in earlier chunks, got {x.shape[-1]}"
             )
         with fitting_mode():
