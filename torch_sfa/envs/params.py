@@ -25,8 +25,23 @@ class PongParams:
     constant border pixels of the thesis. The whole field is the image.
 
     ``camera_x``, ``camera_y`` and ``court_brightness`` change only the picture, not the
-    game (a drifting task changes them mid-run, see `torch_sfa.envs.drift`): the camera
-    moved by whole pixels, a grey open court.
+    game (a drifting task, ``task.drift``, changes them mid-run): the camera moved by whole
+    pixels, a grey open court.
+
+    Attributes:
+        image_size: frame side in pixels (>= 3).
+        paddle_speed: paddle units per step at action 1.
+        ball_speed: ball units per step (below the court length).
+        paddle_length, paddle_width, ball_radius, wall_width: sizes in field units.
+        max_steps: steps before an episode is truncated.
+        max_bounces: hits that end an episode (rewarded).
+        max_angle_deg: the largest start angle (< 90).
+        ball_strips: strips per pixel row the ball is drawn with.
+        camera_x, camera_y: whole pixels the picture is moved (|shift| < image_size).
+        court_brightness: grey level of the open court, in [0, 1).
+
+    Raises:
+        torch_sfa.errors.ArgumentError: on construction, for a field out of range.
 
     Speeds are per step and in percent of the field height (= units): the thesis's
     "Pong hard" has ``paddle_speed = 5``, "Pong easy" ``15``. The ball moves

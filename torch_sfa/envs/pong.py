@@ -245,6 +245,33 @@ def Pong(
     field given next to ``params`` is an error. (A function named like the class it used to be.)
     Action: ``(B,)`` floats, paddle velocity ``paddle_speed * clamp(a, -1, 1)`` units per
     step (positive = down).
+
+    Args:
+        num_envs: environments stepped side by side (B).
+        image_size: frame side in pixels (`PongParams.image_size`).
+        paddle_speed: 15 = the thesis's Pong easy, 5 = Pong hard.
+        params: a whole `PongParams` instead of fields.
+        **kwargs: other `PongParams` fields (``ball_speed``, ``camera_x``, ...) and the
+            `VectorEnv` options.
+
+    Returns:
+        A `VectorEnv`: ``reset(seed)`` and ``step(action, active=None)`` give frames
+        ``(B, N, N)`` in [0, 1]; ``driving_force`` is ``(B, 5)`` (ball_x, ball_y, dir_x,
+        dir_y, paddle_y).
+
+    Raises:
+        torch_sfa.errors.ArgumentError: a bad params field or option, naming it.
+
+    Examples:
+        ```python
+        import torch
+        from torch_sfa.envs import Pong
+
+        env = Pong(4, image_size=10, paddle_speed=15.0, seed=0)
+        frames, info = env.reset(seed=0)
+        frames, reward, terminated, truncated, info = env.step(torch.zeros(4))
+        assert frames.shape == (4, 10, 10)
+        ```
     """
     given = {"image_size": image_size, "paddle_speed": paddle_speed}
     fields = {k: v for k, v in given.items() if v is not None}

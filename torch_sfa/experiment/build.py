@@ -320,7 +320,21 @@ def _hparams(cfg: DictConfig, task: Task, features: Features, optimizer: str) ->
 
 
 def build(cfg: DictConfig) -> Experiment:
-    """Check ``cfg`` and turn it into an ``Experiment`` (see the module docstring)."""
+    """Check ``cfg`` and turn it into an ``Experiment`` (see the module docstring).
+
+    Every object is built once here as a probe (env params, walk, stack, optimizer), so a
+    bad value fails before any work, naming its key.
+
+    Args:
+        cfg: the composed config (``conf/config.yaml`` plus overrides).
+
+    Returns:
+        The `Experiment`: typed objects and plain values; nothing past it reads ``cfg``.
+
+    Raises:
+        torch_sfa.errors.ConfigError: a missing group, an unknown key, or a value out of
+            range, with the dotted key (``task.drift.camera_x``, ``features.stack.window``).
+    """
     for key in ("task", "features", "optimizer"):
         if OmegaConf.select(cfg, key) is None:
             raise ConfigError(key, None, "is missing from the config")

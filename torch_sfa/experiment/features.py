@@ -33,6 +33,12 @@ def check_noise_std(value: Any) -> float:
 class PolicyFeatures(nn.Module):
     """Observations (..., D) -> the k chosen stack outputs, standardized, (..., k).
 
+    Args:
+        stack: the fitted feature stack (an ``nn.Identity`` for raw inputs).
+        index: ``(k,)`` the stack outputs the policy gets.
+        mean, std: ``(k,)`` their standardization (from the SFA-phase data).
+        noise_std: Gaussian noise on the standardized features in the RL phase.
+
     ``noise_std`` > 0 adds Gaussian noise (in units of the standardized features) drawn from
     ``self.generator`` when set; the RL phase reseeds it per generation so a resumed run
     draws the same noise.

@@ -94,6 +94,16 @@ def _stats(optimizer: Any) -> dict[str, float]:
 class RlPhase:
     """The policy searches, their environments and their history.
 
+    Args:
+        features: the `PolicyFeatures` the policy reads.
+        env: the vector env of all generations' episodes.
+        make_optimizer: ``(center (R, n), seed) -> optimizer`` (FEM, the hill climber).
+        rl: the `RlConfig` (runs, popsize, episodes per sample, ...).
+        seed: the run's seed; every generation's draws derive from it.
+        source: ``"frames"`` or ``"driving_force"``, what the features read.
+        drift: a `spec.Drift` (the world's params from an episode on), or None.
+        learner: an `online_phase.OnlineLearner` run before each generation, or None.
+
     ``env`` must hold ``rl.runs x rl.episodes_per_generation`` environments;
     ``make_optimizer(center, seed)`` builds the search from the (runs, n) zero center.
     ``stepping()`` is the context the rollouts run in (e.g. a thread limit).

@@ -121,7 +121,19 @@ class Features:
 @dataclass(frozen=True)
 class Experiment:
     """Everything ``run`` needs, as objects. ``config`` is the resolved plain config (for
-    the checkpoint and TensorBoard), never read for settings."""
+    the checkpoint and TensorBoard), never read for settings.
+
+    Attributes:
+        seed: the run's seed (data, noise, envs, optimizer derive theirs from it).
+        device, threads, step_threads: where and with how many CPU threads it runs.
+        resume: False, True (the latest matching checkpoint) or a checkpoint path.
+        task: the `Task` (params, walk, time frame, drift).
+        features: the `Features` settings and the stack factory.
+        optimizer, optimizer_name: ``(center, seed) -> search`` and its class name.
+        collect, analysis, rl, logging, online: the settings dataclasses of those groups.
+        output_dir, outputs_root: the run's directory and the root searched on resume.
+        hparams: the values a sweep compares (TensorBoard hparams).
+    """
 
     seed: int
     device: torch.device
