@@ -85,8 +85,13 @@ def _check_chunk(x: Any, s: Any) -> Chunk:
 
 
 def _apply(m: nn.Module, x: Tensor, starts: Tensor | None) -> Chunk:
-    """Run one layer on a chunk and carry the episode starts onto its time axis."""
-    y = m(x)
+    """Run one layer on a chunk and carry the episode starts onto its time axis; a layer
+    with ``takes_episode_starts`` (the temporal layers) gets them, so its differences,
+    delays and reservoir state never cross an episode start, as in a rollout."""
+    if starts is not None and getattr(m, "takes_episode_starts", False):
+        y = m(x, episode_starts=starts)
+    else:
+        y = m(x)
     if starts is None:
         return y, None
     if hasattr(m, "transform_starts"):

@@ -283,3 +283,22 @@ def test_run_with_starts_hands_the_starts_to_temporal_layers():
     d = torch_sfa.Difference()(x, episode_starts=starts)[..., :4]
     assert torch.equal(y, torch_sfa.TimeDelay(2)(d, episode_starts=starts))
     assert torch.equal(run_with_starts(layers, x, None), torch.nn.Sequential(*layers)(x))
+
+
+def test_fit_hands_episode_starts_to_temporal_layers():
+    """torch_sfa.fit gives a temporal layer the chunk's episode starts (as a rollout resets
+    it per episode), so no difference crosses an episode start during the fit."""
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(3, 200, 4, generator=g, dtype=torch.float64).cumsum(1)
+    starts = torch.zeros(3, 200, dtype=torch.bool)
+    starts[:, [0, 70, 140]] = True
+    stack = torch_sfa.fit(
+        torch.nn.Sequential(torch_sfa.Difference("difference"), torch_sfa.SFA(2)),
+        x,
+        episode_starts=starts,
+    )
+    d = torch.zeros_like(x)
+    d[:, 1:] = x[:, 1:] - x[:, :-1]
+    d[starts] = 0  # the difference at an episode start is 0
+    ref = torch_sfa.SFA(2).fit(d, starts)
+    torch.testing.assert_close(stack[1].projection, ref.projection, rtol=0, atol=1e-10)

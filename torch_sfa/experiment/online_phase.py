@@ -23,6 +23,7 @@ import torch
 from torch_sfa.analysis import correlation
 from torch_sfa.experiment.features import PolicyFeatures
 from torch_sfa.experiment.schema import OnlineConfig
+from torch_sfa.experiment.sfa_phase import stack_outputs
 from torch_sfa.layers import Noise
 from torch_sfa.online import online_layers, update
 from torch_sfa.seeding import derive_seed
@@ -66,8 +67,7 @@ class OnlineLearner:
         inputs = frames if self.source == "frames" else df
         starts = got.episode_starts.bool()
         stack = self.features.stack
-        with torch.no_grad():
-            y = stack(inputs).index_select(-1, self.features.index)
+        y = stack_outputs(stack, inputs, starts).index_select(-1, self.features.index)
         best = correlation(y, df).abs().max(1).values
         if self.learns:
             for m in stack.modules():

@@ -217,9 +217,17 @@ class SfaAnalysis:
         return cls(**{k: state[k] for k in names})
 
 
-def _outputs(stack: nn.Module, x: Tensor) -> Tensor:
+def stack_outputs(stack: nn.Module, x: Tensor, starts: Tensor | None = None) -> Tensor:
+    """The stack's outputs (eval mode); a stack with temporal layers gets the episode
+    starts (`torch_sfa.fitting.run_layers`), as in `torch_sfa.fit` and the rollouts."""
+    from torch_sfa.fitting import leaves, run_layers
+
     with torch.no_grad():
-        return stack.eval()(x)
+        stack.eval()
+        layers = leaves(stack)
+        if starts is None or not any(getattr(m, "takes_episode_starts", False) for m in layers):
+            return stack(x)
+        return run_layers(layers, x, starts)[0]
 
 
 def fit_stack(stack: nn.Module, data: Data | WalkStream, *, progress: bool = False) -> float:
@@ -357,7 +365,7 @@ def _measure_data(
     eta_pixels, _ = eta_of(train.frames, train.starts)
     eta_inputs, input_nonconst = eta_of(train.inputs, train.starts)
     eta_df, _ = eta_of(train.driving_force, train.starts)
-    y = _outputs(stack, train.inputs)
+    y = stack_outputs(stack, train.inputs, train.starts)
     eta_features, feat_nonconst = eta_of(y, train.starts)
     return Measured(
         eta_pixels=eta_pixels,
@@ -370,7 +378,9 @@ def _measure_data(
         frames_collected=int(train.frames.shape[0] * train.frames.shape[1]),
         device=y.device,
         standardize=lambda index: standardization(y.index_select(-1, index), standardize),
-        correlate=lambda: best_correlations(_outputs(stack, fresh.inputs), fresh.driving_force),
+        correlate=lambda: best_correlations(
+            stack_outputs(stack, fresh.inputs, fresh.starts), fresh.driving_force
+        ),
     )
 
 
@@ -425,7 +435,7 @@ def _train_stats(
     samples: list[Tensor] = []
     c: WalkChunk | None = None
     for c in chunks:
-        y = _outputs(stack, c.inputs)
+        y = stack_outputs(stack, c.inputs, c.starts)
         for name, x in (("frames", c.frames), ("driving_force", c.driving_force), ("outputs", y)):
             stats[name].add(x, c.starts, continued=c.continued)
         if c.group == 0 and (c.t0 == 0 or c.t0 < sample_frames):
@@ -443,7 +453,7 @@ def _stream_correlations(
     (r rounded to the outputs' dtype first, as ``correlation`` returns it)."""
     stats = CorrelationStats()
     for c in chunks:
-        stats.add(_outputs(stack, c.inputs), c.driving_force)
+        stats.add(stack_outputs(stack, c.inputs, c.starts), c.driving_force)
     return best_of(stats.correlation().to(dtype))
 
 
