@@ -57,6 +57,45 @@ def test_online_run_learns_logs_and_resumes_exactly(tiny, tmp_path):
     assert extra and all(saved["pipeline"]["stack"][k]["solves"] > 1 for k in extra)
 
 
+@pytest.mark.parametrize("where", ["learner", "rollout"])
+def test_ctrl_c_in_an_online_generation_resumes_exactly(tiny, monkeypatch, where):
+    """Interrupted while the stack learns (rolled back) or while the generation plays
+    (learned already, not again on resume): the resumed run equals the uninterrupted one."""
+    import torch_sfa.experiment.online_phase as online_phase
+
+    full = run(tiny(*ONLINE, name="full"))
+    real_update, real_play = online_phase.update, RlPhase._play
+
+    def update_then_stop(stack, *args, **kwargs):
+        real_update(stack, *args, **kwargs)  # the stack changed, then Ctrl-C
+        raise KeyboardInterrupt
+
+    def stop_playing(self, g):
+        raise KeyboardInterrupt
+
+    if where == "learner":
+        calls = iter(range(100))
+
+        def patched(stack, *args, **kwargs):
+            if next(calls) == 1:
+                return update_then_stop(stack, *args, **kwargs)
+            return real_update(stack, *args, **kwargs)
+
+        monkeypatch.setattr(online_phase, "update", patched)
+    else:
+        monkeypatch.setattr(
+            RlPhase,
+            "_play",
+            lambda self, g: stop_playing(self, g) if g == 1 else real_play(self, g),
+        )
+    with pytest.raises(KeyboardInterrupt):
+        run(tiny(*ONLINE, name="part"))
+    monkeypatch.undo()
+    resumed = run(tiny(*ONLINE, "resume=true", name="part"))
+    assert resumed["online_corr"] == full["online_corr"]
+    assert resumed["reward_curve"] == full["reward_curve"]
+
+
 def test_a_frozen_stack_is_only_measured(tiny, monkeypatch):
     import torch_sfa.experiment.online_phase as online_phase
 

@@ -9,11 +9,13 @@ starts fresh from seeds derived from (seed, generation), so a resumed run walks 
 what an uninterrupted one walks; the stack's statistics travel in the checkpoint.
 
 Prequential measurement (test, then train): the correlation of each generation is taken
-on frames the stack has not learned from yet.
+on frames the stack has not learned from yet. A step is all or nothing: interrupted, it
+puts the stack back as it was, so a checkpoint never holds a half-learned stack.
 """
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 from contextlib import nullcontext
 from typing import Any
@@ -73,5 +75,10 @@ class OnlineLearner:
             for m in stack.modules():
                 if isinstance(m, Noise):
                     m.reseed("online", generation)
-            update(stack, inputs, starts, schedule=self.settings.schedule)
+            before = copy.deepcopy(stack.state_dict())
+            try:
+                update(stack, inputs, starts, schedule=self.settings.schedule)
+            except BaseException:  # e.g. Ctrl-C: the checkpoint gets the stack as it was
+                stack.load_state_dict(before)
+                raise
         return {name: float(v) for name, v in zip(self.names, best, strict=True)}

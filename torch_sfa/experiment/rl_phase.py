@@ -175,7 +175,9 @@ class RlPhase:
         if self.drift is not None:
             world = self.drift.params_at(self.episodes_done, self.base_params)
             self.env.params = world
-        if self.learner is not None:
+        if self.learner is not None and len(self.history.online) == g:
+            # not yet for this generation: a run interrupted while playing it saved the
+            # stack after this step, so its resume must not learn from the walk twice
             self.history.online.append(self.learner.step(g, world))
         with self.stepping():
             return self._play(g)
