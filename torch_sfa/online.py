@@ -26,19 +26,17 @@ from torch import Tensor, nn
 
 from .errors import ArgumentError
 from .fitting import TRAIN_DURING_FIT, _apply, leaves
-from .layers import Noise, OnlineSFA, PolynomialExpansion
+from .layers import OnlineSFA
 from .layers.arguments import (
     check_choice,
     check_half_life,
     check_int,
-    check_nonnegative,
-    check_seed,
 )
 from .layers.base import fitting_mode, is_fittable
 from .layers.data import check_starts
-from .layers.noise import Relative, relative_mode
+from .layers.noise import Relative
 from .layers.online_sfa import ALIGNMENTS
-from .stacks import INPUT_NOISE_RELATIVE, INPUT_NOISE_STD, NOISE_RELATIVE, NOISE_STD
+from .stacks import INPUT_NOISE_RELATIVE, INPUT_NOISE_STD, NOISE_RELATIVE, NOISE_STD, ThesisStack
 
 __all__ = ["update", "online_layers", "online_sfa_stack", "SCHEDULES"]
 
@@ -128,14 +126,17 @@ def online_sfa_stack(
     """`torch_sfa.sfa_stack` with `OnlineSFA` layers (``half_life`` or ``window``,
     ``solve_every``, ``align``): the same layers and the same batch fit, then `update`."""
     owner = "online_sfa_stack"
-    layers = check_int(owner, "layers", layers)
-    out_features = check_int(owner, "out_features", out_features)
-    noise_std = check_nonnegative(owner, "noise_std", noise_std)
-    degree = check_int(owner, "degree", degree)
-    noise_relative = relative_mode(owner, "noise_relative", noise_relative)
-    seed = check_seed(owner, "seed", seed)
-    input_noise_std = check_nonnegative(owner, "input_noise_std", input_noise_std)
-    input_noise_relative = relative_mode(owner, "input_noise_relative", input_noise_relative)
+    settings = ThesisStack.checked(
+        owner,
+        layers,
+        out_features,
+        noise_std,
+        degree,
+        noise_relative,
+        seed,
+        input_noise_std,
+        input_noise_relative,
+    )
     half_life = check_half_life(owner, "half_life", half_life)
     solve_every = check_int(owner, "solve_every", solve_every)
     align = check_choice(owner, "align", align, ALIGNMENTS)
@@ -147,7 +148,7 @@ def online_sfa_stack(
 
     def sfa() -> OnlineSFA:
         return OnlineSFA(
-            out_features,
+            settings.out_features,
             clip=True,
             half_life=half_life,
             window=window,
@@ -155,10 +156,4 @@ def online_sfa_stack(
             align=align,
         )
 
-    def noise(i: int, std: float, relative: Relative) -> Noise:
-        return Noise(std, relative=relative, seed=None if seed is None else seed + i)
-
-    mods: list[nn.Module] = [noise(0, input_noise_std, input_noise_relative), sfa()]
-    for i in range(1, layers):
-        mods += [noise(i, noise_std, noise_relative), PolynomialExpansion(degree), sfa()]
-    return nn.Sequential(*mods)
+    return settings.build(sfa)

@@ -7,6 +7,9 @@ the factory as owner and the factory's argument name (the config key), not a lay
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
 from torch import nn
 
 from .hsfa import hsfa_stack
@@ -82,30 +85,74 @@ def sfa_stack(
         assert stack(x).shape == (4, 300, 8)
         ```
     """
-    owner = "sfa_stack"
-    layers = check_int(owner, "layers", layers)
-    out_features = check_int(owner, "out_features", out_features)
-    noise_std = check_nonnegative(owner, "noise_std", noise_std)
-    degree = check_int(owner, "degree", degree)
-    noise_relative = relative_mode(owner, "noise_relative", noise_relative)
-    seed = check_seed(owner, "seed", seed)
-    input_noise_std = check_nonnegative(owner, "input_noise_std", input_noise_std)
-    input_noise_relative = relative_mode(owner, "input_noise_relative", input_noise_relative)
+    settings = ThesisStack.checked(
+        "sfa_stack",
+        layers,
+        out_features,
+        noise_std,
+        degree,
+        noise_relative,
+        seed,
+        input_noise_std,
+        input_noise_relative,
+    )
+    return settings.build(lambda: SFA(settings.out_features, clip=True))
 
-    def noise(i: int, std: float, relative: Relative) -> Noise:
-        return Noise(std, relative=relative, seed=None if seed is None else seed + i)
 
-    mods: list[nn.Module] = [
-        noise(0, input_noise_std, input_noise_relative),
-        SFA(out_features, clip=True),
-    ]
-    for i in range(1, layers):
-        mods += [
-            noise(i, noise_std, noise_relative),
-            PolynomialExpansion(degree),
-            SFA(out_features, clip=True),
-        ]
-    return nn.Sequential(*mods)
+class ThesisStack(NamedTuple):
+    """The thesis stack's checked settings (`sfa_stack`'s arguments) and its builder, so a
+    variant (`torch_sfa.online.online_sfa_stack`) changes only the SFA layer it puts in."""
+
+    layers: int
+    out_features: int
+    noise_std: float
+    degree: int
+    noise_relative: Relative
+    seed: int | None
+    input_noise_std: float
+    input_noise_relative: Relative
+
+    @classmethod
+    def checked(
+        cls,
+        owner: str,
+        layers: Any,
+        out_features: Any,
+        noise_std: Any,
+        degree: Any,
+        noise_relative: Any,
+        seed: Any,
+        input_noise_std: Any,
+        input_noise_relative: Any,
+    ) -> ThesisStack:
+        """The settings, each checked with ``owner`` named in its `ArgumentError`."""
+        return cls(
+            check_int(owner, "layers", layers),
+            check_int(owner, "out_features", out_features),
+            check_nonnegative(owner, "noise_std", noise_std),
+            check_int(owner, "degree", degree),
+            relative_mode(owner, "noise_relative", noise_relative),
+            check_seed(owner, "seed", seed),
+            check_nonnegative(owner, "input_noise_std", input_noise_std),
+            relative_mode(owner, "input_noise_relative", input_noise_relative),
+        )
+
+    def build(self, sfa: Callable[[], nn.Module]) -> nn.Sequential:
+        """Noise -> sfa() -> [Noise -> PolynomialExpansion -> sfa()] x (layers - 1); the
+        i-th Noise seeded with seed + i."""
+
+        def noise(i: int, std: float, relative: Relative) -> Noise:
+            seed = None if self.seed is None else self.seed + i
+            return Noise(std, relative=relative, seed=seed)
+
+        mods: list[nn.Module] = [noise(0, self.input_noise_std, self.input_noise_relative), sfa()]
+        for i in range(1, self.layers):
+            mods += [
+                noise(i, self.noise_std, self.noise_relative),
+                PolynomialExpansion(self.degree),
+                sfa(),
+            ]
+        return nn.Sequential(*mods)
 
 
 def pca_stack(out_features: int = 32) -> nn.Sequential:
