@@ -25,7 +25,7 @@ import torch
 from torch_sfa.analysis import correlation
 from torch_sfa.experiment.features import PolicyFeatures
 from torch_sfa.experiment.schema import OnlineConfig
-from torch_sfa.experiment.sfa_phase import stack_outputs
+from torch_sfa.experiment.sfa_phase import Data, stack_outputs
 from torch_sfa.layers import Noise
 from torch_sfa.online import online_layers, update
 from torch_sfa.seeding import derive_seed
@@ -63,14 +63,11 @@ class OnlineLearner:
         run_seed = derive_seed(self.seed, "online", generation)
         walk = self.task.walk.make(run_seed)
         with self.stepping(), torch.no_grad():
-            got = collect(self.env, self.settings.steps, walk, seed=run_seed)
-        frames = got.frames.to(torch.float32)
-        df = got.driving_force.to(torch.float32)
-        inputs = frames if self.source == "frames" else df
-        starts = got.episode_starts.bool()
+            data = Data.of(collect(self.env, self.settings.steps, walk, seed=run_seed), self.source)
+        inputs, starts = data.inputs, data.starts
         stack = self.features.stack
         y = stack_outputs(stack, inputs, starts).index_select(-1, self.features.index)
-        best = correlation(y, df).abs().max(1).values
+        best = correlation(y, data.driving_force).abs().max(1).values
         if self.learns:
             for m in stack.modules():
                 if isinstance(m, Noise):

@@ -55,6 +55,14 @@ class Data:
     driving_force: Tensor  # (B, T, F)
     starts: Tensor  # (B, T) bool episode starts
 
+    @classmethod
+    def of(cls, got: Any, source: str) -> Data:
+        """The float32 `Data` of what `torch_sfa.envs.collect` returned."""
+        df = got.driving_force.to(torch.float32)
+        fr = got.frames.to(torch.float32)
+        inputs = fr if source == "frames" else df
+        return cls(inputs=inputs, frames=fr, driving_force=df, starts=got.episode_starts.bool())
+
 
 def collect_walk_data(
     task: Any,
@@ -102,10 +110,7 @@ def collect_walk_data(
 
         with stepping():
             got = collect(env, steps, policy, seed=run_seed)
-    df = got.driving_force.to(torch.float32)
-    fr = got.frames.to(torch.float32)
-    inputs = fr if source == "frames" else df
-    return Data(inputs=inputs, frames=fr, driving_force=df, starts=got.episode_starts.bool())
+    return Data.of(got, source)
 
 
 def eta_of(y: Tensor, starts: Tensor) -> tuple[Tensor, Tensor]:
