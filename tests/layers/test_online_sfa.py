@@ -343,7 +343,7 @@ def test_match_keeps_pure_sfa_features_in_their_previous_slots():
     for m in (matched, plain):
         m.update(x[:, 2000:]).solve()
     # the same SFA solution, only reordered and flipped ...
-    _, cov, _ = matched._current()
+    _, cov, _ = matched._moments()
     gram = matched.projection.T @ cov @ plain.projection  # (K, K) output covariance
     assert bool((gram.abs().amax(1) > 1 - 1e-9).all())  # each output is one plain output
     # ... each in the slot of the previous output it resembles most

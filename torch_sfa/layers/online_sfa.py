@@ -14,7 +14,7 @@ from .arguments import check_choice, check_half_life, check_int
 from .base import fitting_mode
 from .data import as_sequences, check_data, check_starts
 from .linalg import Moments, add_gram, symmetric
-from .sfa import _BLOCK_ELEMENTS, SFA, SFAStats
+from .sfa import _BLOCK_ELEMENTS, SFA, SFAStats, require_differences
 
 #: how a new solution is matched to the previous one (see `OnlineSFA`)
 ALIGNMENTS = ("match", "procrustes", "sign", "none")
@@ -250,7 +250,7 @@ class OnlineSFA(SFA):
         solve treated as constant (exact zero coefficients): forgetting never brings a
         variance to exactly zero, so without this a pixel that went dark in a drift would
         keep its old, ever smaller variance and be whitened back to unit variance."""
-        mean, cov, dcov = self._current()
+        mean, cov, dcov = self._moments()
         recent = self._recent
         if recent is not None and not bool((recent[1] > recent[0]).all()):
             live = (recent[1] > recent[0]).to(torch.float64)
@@ -258,21 +258,17 @@ class OnlineSFA(SFA):
             cov, dcov = cov * mask, dcov * mask
         self._solve_from(mean, cov, dcov)
 
-    def _current(self) -> tuple[Tensor, Tensor, Tensor]:
-        """(mean, covariance, difference covariance) of the statistics held now: the
-        weighted ones, or in window mode the kept blocks merged exactly (Chan et al.)."""
-        name = type(self).__name__
-        blocks = self._blocks if self.window is not None else [self._stats]
-        nd = sum(b.nd for b in blocks)
-        if nd == 0:
-            raise ValueError(
-                f"{name}: no time differences to fit: every step is an episode start "
-                "or a sequence boundary"
-            )
-        dcov = sum(symmetric(b.dscatter) for b in blocks) / nd
+    def _moments(self) -> tuple[Tensor, Tensor, Tensor]:
+        """(mean, covariance, difference covariance) of the statistics held now: SFA's of
+        the weighted ones, or in window mode the kept blocks merged exactly (Chan et al.)."""
+        if self.window is None:
+            return super()._moments()
+        blocks = self._blocks
         if len(blocks) == 1:
-            mean, cov = blocks[0].moments.mean_cov()
-            return mean, cov, dcov
+            return super()._moments(blocks[0])
+        nd = sum(b.nd for b in blocks)
+        require_differences(type(self).__name__, nd)
+        dcov = sum(symmetric(b.dscatter) for b in blocks) / nd
         parts = [(b.moments.n, *b.moments.mean_cov()) for b in blocks]
         n = sum(p[0] for p in parts)
         mean = sum(w * m for w, m, _ in parts) / n
@@ -297,7 +293,7 @@ class OnlineSFA(SFA):
         new = self.projection
         if self.align == "none" or old_projection.shape != new.shape:
             return
-        _, cov, dcov = self._current()
+        _, cov, dcov = self._moments()
         cross = new.T @ cov @ old_projection  # (K, K): covariance of new and old outputs
         if self.align == "sign":
             sign = torch.sign(cross.diagonal())

@@ -25,6 +25,15 @@ class SFAStats(FitStats):
     nd: int = 0  # number of kept differences
 
 
+def require_differences(name: str, nd: float) -> None:
+    """Refuse a solve with no time differences (every step an episode start)."""
+    if nd == 0:
+        raise ValueError(
+            f"{name}: no time differences to fit: every step is an episode start "
+            "or a sequence boundary"
+        )
+
+
 class SFA(ProjectionLayer):
     """Linear SFA: the projections of the input that vary slowest in time.
 
@@ -150,15 +159,15 @@ class SFA(ProjectionLayer):
         add_gram(st.dscatter, dx)
 
     def _solve(self) -> None:
-        st = self._stats
-        name = type(self).__name__
-        if st.nd == 0:
-            raise ValueError(
-                f"{name}: no time differences to fit: every step is an episode start "
-                "or a sequence boundary"
-            )
+        self._solve_from(*self._moments())
+
+    def _moments(self, st: SFAStats | None = None) -> tuple[Tensor, Tensor, Tensor]:
+        """(mean, covariance, difference covariance) of ``st`` (default: the accumulated
+        statistics)."""
+        st = self._stats if st is None else st
+        require_differences(type(self).__name__, st.nd)
         mean, cov = st.moments.mean_cov()
-        self._solve_from(mean, cov, symmetric(st.dscatter) / st.nd)
+        return mean, cov, symmetric(st.dscatter) / st.nd
 
     def _solve_from(self, mean: Tensor, cov: Tensor, dcov: Tensor) -> None:
         """Set the buffers from the input mean (D,) or (P, D), its covariance (D, D) and the
