@@ -22,21 +22,23 @@ def test_readme_example_runs_and_gradients_reach_the_encoder():
     assert float(eta.min()) < 0.5 * float(eta.max())
 
 
-def test_readme_hierarchical_example_runs():
+def _run_example(marker: str) -> dict:
+    """Run the README's first python block (its imports), then the block holding marker."""
     blocks = re.findall(r"```python\n(.*?)```", README.read_text(), re.S)
     namespace: dict = {}
-    exec(compile(blocks[0], str(README), "exec"), namespace)  # its imports
-    hsfa = next(b for b in blocks if "hsfa_stack" in b)
-    exec(compile(hsfa, str(README), "exec"), namespace)
+    exec(compile(blocks[0], str(README), "exec"), namespace)
+    example = next(b for b in blocks if marker in b)
+    exec(compile(example, str(README), "exec"), namespace)
+    return namespace
+
+
+def test_readme_hierarchical_example_runs():
+    namespace = _run_example("hsfa_stack")
     assert namespace["slow"].shape == (4, 300, 32)
     assert bool(torch.isfinite(namespace["slow"]).all())
 
 
 def test_readme_online_example_runs():
-    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), re.S)
-    namespace: dict = {}
-    exec(compile(blocks[0], str(README), "exec"), namespace)  # its imports
-    online = next(b for b in blocks if "online_sfa_stack" in b)
-    exec(compile(online, str(README), "exec"), namespace)
+    namespace = _run_example("online_sfa_stack")
     layers = namespace["online_layers"](namespace["stack"])
     assert [m.solves for m in layers] == [2, 1, 1, 1, 1]  # the sweep refitted layer 1
