@@ -54,9 +54,7 @@ class PolicyFeatures(nn.Module):
         self.register_buffer("std", std.clone())
         self.noise_std = check_noise_std(noise_std)
         self.generator: torch.Generator | None = None
-        self._layers: list[nn.Module] | None = None  # the stack's leaves, if any is temporal
-        self._states: list[Any] = []
-        self._episodes = 0
+        self._stepper: Any = None  # an EpisodeStepper of the stack, set by begin_episodes
 
     @property
     def out_features(self) -> int:
@@ -70,23 +68,14 @@ class PolicyFeatures(nn.Module):
     def begin_episodes(self, n: int) -> None:
         """Start ``n`` episodes: the temporal layers' states are reset (to their state
         before an episode's first step)."""
-        from torch_sfa.fitting import leaves
-        from torch_sfa.layers.temporal import is_temporal
+        from torch_sfa.layers.temporal import EpisodeStepper
 
-        layers = leaves(self.stack)
-        self._layers = layers if any(is_temporal(m) for m in layers) else None
-        self._states = [None] * len(layers)
-        self._episodes = int(n)
+        self._stepper = EpisodeStepper(self.stack, n)
 
     def step(self, x: Tensor, rows: Tensor | None = None) -> Tensor:
         """One time step (M, D) of the episodes ``rows`` (M,) of those begun (None: all of
         them, in order) -> (M, k); without temporal layers, ``forward``."""
-        if self._layers is None:
-            return self(x)
-        from torch_sfa.layers.temporal import step_layers
-
-        y, _ = step_layers(self._layers, x, self._states, rows, self._episodes)
-        return self._select(y)
+        return self._select(self._stepper(x, rows))
 
     def _select(self, y: Tensor) -> Tensor:
         y = (y.index_select(-1, self.index) - self.mean) / self.std

@@ -385,6 +385,26 @@ def step_layers(
     return x, states
 
 
+class EpisodeStepper:
+    """``module`` run one time step at a time for ``episodes`` episodes begun together: its
+    temporal layers keep one state row per episode (`step_layers`); a module without
+    temporal layers is simply called. ``stepper(x (M, D), rows (M,) | None) -> (M, k)``."""
+
+    def __init__(self, module: nn.Module, episodes: int) -> None:
+        from torch_sfa.fitting import leaves
+
+        layers = leaves(module)
+        self.module = module
+        self.layers = layers if any(is_temporal(m) for m in layers) else None
+        self.states: list[State | None] = [None] * len(layers)
+        self.episodes = int(episodes)
+
+    def __call__(self, x: Tensor, rows: Tensor | None = None) -> Tensor:
+        if self.layers is None:
+            return self.module(x)
+        return step_layers(self.layers, x, self.states, rows, self.episodes)[0]
+
+
 def run_with_starts(layers: Sequence[nn.Module], x: Tensor, starts: Tensor | None) -> Tensor:
     """``x`` (..., T, D) through ``layers`` in order, handing the episode starts to every
     layer with ``takes_episode_starts`` (what a forward inside `torch_sfa.fit` or the

@@ -140,13 +140,9 @@ def _stepper(features: Any, n: int) -> Callable[[Tensor, Tensor | None], Tensor]
         begin(n)
         return features.step
     if isinstance(features, torch.nn.Module):
-        from torch_sfa.fitting import leaves
-        from torch_sfa.layers.temporal import is_temporal, step_layers
+        from torch_sfa.layers.temporal import EpisodeStepper
 
-        layers = leaves(features)
-        if any(is_temporal(m) for m in layers):
-            states: list[Any] = [None] * len(layers)
-            return lambda x, rows: step_layers(layers, x, states, rows, n)[0]
+        return EpisodeStepper(features, n)
     return lambda x, rows: features(x)
 
 
