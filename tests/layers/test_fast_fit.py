@@ -28,7 +28,7 @@ def _stack(matmul_dtype: torch.dtype) -> torch.nn.Sequential:
 def _reference(x, monkeypatch) -> torch.Tensor:
     """The slow path: float64 products, eigh whitening and full eigh solves in every SFA."""
     with monkeypatch.context() as mp:
-        mp.setattr(linalg, "_full_rank_cholesky", lambda corr, tol: None)
+        mp.setattr(linalg, "_full_rank_floor", lambda corr, tol: None)
         mp.setattr(linalg, "_SUBSPACE_FROM", 10**9)
         return fit(_stack(torch.float64), x)(x)
 
@@ -57,7 +57,7 @@ def test_cholesky_and_eigh_whitening_agree():
     x = random_walk(2000, 12, seed=2)
     fast = SFA().fit(x)
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(linalg, "_full_rank_cholesky", lambda corr, tol: None)
+        mp.setattr(linalg, "_full_rank_floor", lambda corr, tol: None)
         slow = SFA().fit(x)
     torch.testing.assert_close(fast.delta, slow.delta, rtol=1e-9, atol=1e-12)
     torch.testing.assert_close(fast.projection, slow.projection, rtol=1e-7, atol=1e-9)
@@ -67,8 +67,8 @@ def test_near_singular_input_takes_the_eigh_path(monkeypatch):
     x = random_walk(2000, 6, seed=3)
     x = torch.cat([x, x[:, :1] + 1e-9 * random_walk(2000, 1, seed=4)], -1)
     calls = []
-    orig = linalg._full_rank_cholesky
-    monkeypatch.setattr(linalg, "_full_rank_cholesky", lambda c, t: calls.append(orig(c, t)))
+    orig = linalg._full_rank_floor
+    monkeypatch.setattr(linalg, "_full_rank_floor", lambda c, t: calls.append(orig(c, t)))
     assert int(SFA().fit(x).rank_deficit) == 1  # the 1e-9 direction is below 1e-10 * largest
     assert calls == [None]
 
@@ -117,3 +117,61 @@ def test_slowest_falls_back_to_eigh_when_not_positive_definite(monkeypatch):
     m = torch.diag(torch.linspace(-1, 1, 400, dtype=torch.float64))
     vals, _ = linalg.slowest(m, 4)
     torch.testing.assert_close(vals, torch.linspace(-1, 1, 400, dtype=torch.float64)[:4])
+
+
+def _spd(d: int, vals: torch.Tensor, seed: int) -> torch.Tensor:
+    g = torch.Generator().manual_seed(seed)
+    q = torch.linalg.qr(torch.randn(d, d, generator=g, dtype=torch.float64))[0]
+    return (q * vals) @ q.T
+
+
+def test_pencil_slowest_matches_the_generalized_eigenproblem():
+    d, k = 300, 8
+    b = _spd(d, torch.logspace(-3, 1, d, dtype=torch.float64), 1)
+    a = _spd(d, torch.linspace(0.01, 4, d, dtype=torch.float64), 2)
+    chol = torch.linalg.cholesky(b)
+    half = torch.linalg.solve_triangular(chol, a, upper=False)
+    m = torch.linalg.solve_triangular(chol, half.T, upper=False)  # chol^-1 a chol^-T
+    ref_vals, ref_vecs = torch.linalg.eigh(linalg.symmetric_part(m))
+    ref = torch.linalg.solve_triangular(chol.T, ref_vecs[:, :k], upper=True)
+    got = linalg.pencil_slowest(a, b, k, floor=0.5e-3)
+    assert got is not None
+    vals, vecs = got
+    torch.testing.assert_close(vals, ref_vals[:k], rtol=1e-10, atol=0)
+    eye = torch.eye(k, dtype=torch.float64)
+    torch.testing.assert_close(vecs.T @ b @ vecs, eye, rtol=0, atol=1e-10)  # b-orthonormal
+    cos = (vecs.T @ b @ ref).diagonal().abs()
+    torch.testing.assert_close(cos, torch.ones(k, dtype=torch.float64), rtol=0, atol=1e-10)
+
+
+def test_pencil_slowest_gives_up_on_an_indefinite_a():
+    b = torch.eye(200, dtype=torch.float64)
+    a = torch.diag(torch.linspace(-1, 1, 200, dtype=torch.float64))
+    assert linalg.pencil_slowest(a, b, 4, floor=0.5) is None
+
+
+@pytest.mark.parametrize("smallest", [1e-3, 1e-9, 1e-12])
+def test_full_rank_floor_never_keeps_what_the_eigenvalue_rule_drops(smallest):
+    d, tol = 60, 1e-10
+    vals = torch.cat([torch.tensor([smallest]), torch.linspace(0.5, 3.0, d - 1)]).double()
+    corr = _spd(d, vals, 3)
+    floor = linalg._full_rank_floor(corr, tol)
+    lam = torch.linalg.eigvalsh(corr)
+    kept_by_eigh = bool(linalg._kept(lam, tol).all())
+    if floor is not None:  # certified: every eigenvalue is above the floor and kept by eigh
+        assert kept_by_eigh and float(lam[0]) > floor >= tol * float(lam[-1])
+    assert (floor is not None) == (smallest >= 1e-9)  # tight: 1e-9 is 3.3x above tol * 3
+
+
+def test_large_full_rank_sfa_takes_the_pencil_and_matches_eigh(monkeypatch):
+    x = random_walk(3000, 150, seed=5)
+    calls = []
+    orig = linalg.pencil_slowest
+    monkeypatch.setattr(linalg, "_SUBSPACE_FROM", 100)
+    monkeypatch.setattr(linalg, "pencil_slowest", lambda *a, **k: calls.append(1) or orig(*a, **k))
+    fast = SFA(10).fit(x)
+    assert calls == [1]
+    monkeypatch.setattr(linalg, "_SUBSPACE_FROM", 10**9)
+    slow = SFA(10).fit(x)
+    torch.testing.assert_close(fast.delta, slow.delta, rtol=1e-9, atol=0)
+    torch.testing.assert_close(fast.projection, slow.projection, rtol=1e-6, atol=1e-9)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 import torch
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from torch_sfa import PCA, SFA, FastICA, QuadraticExpansion, Whitening, fit
@@ -71,6 +71,11 @@ def test_affine_invariance_up_to_sign(seed):
     g = torch.Generator().manual_seed(seed + 1)
     a = torch.randn(4, 4, generator=g, dtype=torch.float64) + 3 * torch.eye(4, dtype=torch.float64)
     b = torch.randn(4, generator=g, dtype=torch.float64) * 100
+    # invariance needs an unambiguous rank: a near-singular random mix (seed 1822: an
+    # eigenvalue 5e-10 of the correlation matrix, 4e-11 after the map) is near rank_tol
+    for z in (x, x @ a + b):
+        ev = torch.linalg.eigvalsh(torch.corrcoef(z.T))
+        assume(float(ev[0]) > 1e-6 * float(ev[-1]))
     y1 = SFA().fit(x)(x)
     y2 = SFA().fit(x @ a + b)(x @ a + b)
     torch.testing.assert_close(_align(y1, y2), y1, atol=1e-6, rtol=1e-6)

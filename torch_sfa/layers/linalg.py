@@ -8,6 +8,7 @@ sign, deciding the rank on the correlation matrix (independent of the columns' u
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
@@ -133,6 +134,12 @@ def whitener(cov: Tensor, rank_tol: float, name: str) -> tuple[Tensor, Tensor, i
     return vecs, vals, int(cov.shape[0] - vals.numel())
 
 
+#: `pencil_slowest`'s residual tolerance (whitened units): float64 rounding of the vectors
+PENCIL_TOL = 1e-9
+#: the same with float32 chunk products, whose rounding moves the directions by more
+FLOAT32_PRODUCT_PENCIL_TOL = 1e-5
+
+
 @dataclass
 class Sphere:
     """A whitening W (D, r) of a covariance, W^T cov W = I over its kept directions, built
@@ -140,73 +147,165 @@ class Sphere:
     non-constant columns; constant columns get exact zero rows of W), so the rank decision
     and the conditioning are independent of each column's scale.
 
-    When R is provably of full rank under ``rank_tol`` (`_full_rank_cholesky`), W = S L^-T
-    from R = L L^T and W is applied by triangular solves (~10x cheaper than an
-    eigendecomposition); otherwise W = S V Lambda^-1/2 over the eigenvalues of R above
-    ``rank_tol`` * largest (``basis`` = V Lambda^-1/2).
+    When R is provably of full rank under ``rank_tol`` (`_full_rank_floor`: a proven lower
+    bound ``floor`` on its smallest eigenvalue), nothing is decomposed up front: `slowest`
+    then solves the pencil (a, R) directly (`pencil_slowest`) for a large R, or whitens by
+    the Cholesky factor R = L L^T, W = S L^-T, applied by triangular solves. Otherwise
+    W = S V Lambda^-1/2 over the eigenvalues of R above ``rank_tol`` * largest (``basis`` =
+    V Lambda^-1/2).
     """
 
     width: int  # D
     live: Tensor  # (D',) indices of the non-constant columns
     scale: Tensor  # (D',) 1/std of those columns
-    chol: Tensor | None  # (D', D') lower Cholesky factor of R (full-rank path)
+    corr: Tensor | None  # (D', D') R, when of full rank (then ``floor`` is set)
+    floor: float | None  # proven lower bound on R's smallest eigenvalue (full-rank path)
     basis: Tensor | None  # (D', r) V Lambda^-1/2 (eigh path)
+    _chol: Tensor | None = None  # R's lower Cholesky factor, made when first needed
 
     @classmethod
     def of(cls, cov: Tensor, rank_tol: float, name: str) -> Sphere:
         live, scale, corr = _correlation(cov, name)
-        chol = _full_rank_cholesky(corr, rank_tol)
-        if chol is not None:
-            return cls(cov.shape[0], live, scale, chol, None)
+        floor = _full_rank_floor(corr, rank_tol)
+        if floor is not None:
+            return cls(cov.shape[0], live, scale, corr, floor, None)
         evals, evecs = torch.linalg.eigh(corr)
         keep = _kept(evals, rank_tol)
-        return cls(cov.shape[0], live, scale, None, evecs[:, keep] * evals[keep].rsqrt())
+        return cls(cov.shape[0], live, scale, None, None, evecs[:, keep] * evals[keep].rsqrt())
 
     @property
     def rank(self) -> int:
-        return int((self.chol if self.chol is not None else self.basis).shape[1])
+        return int(self.corr.shape[0] if self.corr is not None else self.basis.shape[1])
 
     @property
     def deficit(self) -> int:
         return self.width - self.rank
 
+    @property
+    def chol(self) -> Tensor | None:
+        """R's lower Cholesky factor on the full-rank path (None on the eigh path)."""
+        if self._chol is None and self.corr is not None:
+            self._chol = torch.linalg.cholesky(self.corr)
+        return self._chol
+
     def reduce(self, a: Tensor) -> Tensor:
         """W^T a W (r, r) for a symmetric (D, D) a."""
         a_s = _scaled(a, self.live, self.scale)
-        if self.chol is not None:
+        if self.corr is not None:
             x = torch.linalg.solve_triangular(self.chol, a_s, upper=False)  # L^-1 a_s
             m = torch.linalg.solve_triangular(self.chol, x.T, upper=False)  # L^-1 a_s L^-T
         else:
             m = self.basis.T @ a_s @ self.basis
-        return (m + m.T) * 0.5
+        return symmetric_part(m)
 
     def expand(self, v: Tensor) -> Tensor:
         """W v (D, k) for v (r, k)."""
-        if self.chol is not None:
+        if self.corr is not None:
             sub = torch.linalg.solve_triangular(self.chol.T, v, upper=True)  # L^-T v
         else:
             sub = self.basis @ v
-        out = v.new_zeros(self.width, v.shape[1])
+        return self._embed(sub)
+
+    def _embed(self, sub: Tensor) -> Tensor:
+        """The (D, k) coefficients of the raw columns for ``sub`` (D', k) of the standardized
+        live ones (constant columns: exact zeros)."""
+        out = sub.new_zeros(self.width, sub.shape[1])
         out[self.live] = sub * self.scale[:, None]
         return out
 
+    def slowest(self, a: Tensor, k: int, tol: float = PENCIL_TOL) -> tuple[Tensor, Tensor]:
+        """The k smallest eigenvalues (ascending) of W^T a W and their directions W v (D, k):
+        SFA's slowest features for the difference covariance ``a`` (D, D).
 
-def _full_rank_cholesky(corr: Tensor, rank_tol: float) -> Tensor | None:
-    """L for corr = L L^T when every eigenvalue of corr is provably above rank_tol times
-    the largest, else None (the eigh path then decides the rank).
+        A large full-rank R goes through `pencil_slowest` (no D^3 step besides one Cholesky
+        of ``a``; ``tol``: its residual tolerance); the rest, or a pencil that fails, through
+        `reduce` and `slowest`."""
+        if self.corr is not None and self.corr.shape[0] >= _SUBSPACE_FROM:
+            a_s = _scaled(a, self.live, self.scale)
+            got = pencil_slowest(a_s, self.corr, k, self.floor, tol=tol)
+            if got is not None:
+                return got[0], self._embed(got[1])
+        vals, vecs = slowest(self.reduce(a), k)
+        return vals, self.expand(vecs)
 
-    The proof is cheap: lambda_min >= 1 / trace(corr^-1) = 1 / ||L^-1||_F^2 and
-    lambda_max <= ||corr||_F, so the test never keeps a direction the eigenvalue rule
-    would drop (it may send a barely full-rank matrix to the eigh path)."""
-    chol, info = torch.linalg.cholesky_ex(corr)
+
+#: power steps of the eigenvalue bound in `_full_rank_floor`
+_BOUND_STEPS = 8
+
+
+def _full_rank_floor(corr: Tensor, rank_tol: float) -> float | None:
+    """A proven lower bound on the smallest eigenvalue of corr that is above rank_tol times
+    its largest, or None when none is found (the eigh path then decides the rank).
+
+    The proof: lambda_max(corr) <= rho(|corr|) <= max_i (|corr| w)_i / w_i for any w > 0
+    (Collatz-Wielandt; w from a few power steps on |corr|, which make the bound tight for
+    image data, where most correlations are positive), also capped by ||corr||_F; and
+    corr - s I has a Cholesky factor exactly when lambda_min > s, here for s = rank_tol
+    times that bound (up to the rounding of the factorisation, the level at which eigh
+    decides too). So the test never keeps a direction the eigenvalue rule would drop; it
+    may send a barely full-rank matrix to the eigh path."""
+    n = corr.shape[0]
+    a = corr.abs()
+    w = torch.ones(n, 1, dtype=corr.dtype, device=corr.device)
+    for _ in range(_BOUND_STEPS):
+        w = a @ w
+        w = w / w.max()
+    collatz = float(((a @ w) / w).max())
+    floor = rank_tol * min(collatz, float(torch.linalg.matrix_norm(corr)))
+    shifted = corr - floor * torch.eye(n, dtype=corr.dtype, device=corr.device)
+    _, info = torch.linalg.cholesky_ex(shifted)
+    return floor if int(info) == 0 else None
+
+
+def pencil_slowest(
+    a: Tensor, b: Tensor, k: int, floor: float, *, tol: float = PENCIL_TOL, iters: int = 40
+) -> tuple[Tensor, Tensor] | None:
+    """The k smallest eigenpairs of the symmetric pencil a v = theta b v (b positive
+    definite with smallest eigenvalue > ``floor``): values ascending (k,), vectors (D, k)
+    with v^T b v = I and v^T a v = diag(theta). For SFA (a: the difference covariance,
+    b: the correlation matrix) this is the whitening and the slowest directions in one,
+    without forming b^-1/2 a b^-1/2 (two D^3 triangular solves) or decomposing b.
+
+    Inverse subspace iteration w = a^-1 b v on 2k + 32 vectors with a Rayleigh-Ritz step on
+    (a, b) per iteration: one Cholesky of a, then per iteration two triangular solves, one
+    product with b and a QR (about 6 D^2 (2k + 32) flops). It stops when every wanted
+    residual has ||b^-1/2 (a v - theta b v)|| <= ``tol``, the residual of the whitened
+    problem (whose eigenvalues, SFA's deltas, lie in [0, 4]), bounding the b^-1/2 norm by
+    1 / sqrt(``floor``). ``PENCIL_TOL`` gives the vectors of a full eigh to float64 rounding
+    (1 - |cos| < 1e-14 on the benchmark data); ``FLOAT32_PRODUCT_PENCIL_TOL`` stops at
+    1 - |cos| ~ 1e-12, below the 1e-10 by which float32 products already move them. None
+    when a is not positive definite, the small problem breaks down or ``iters`` pass without
+    convergence (the caller then solves another way).
+    """
+    d = a.shape[0]
+    p = min(d, 2 * k + 32)
+    chol_a, info = torch.linalg.cholesky_ex(a)
     if int(info) != 0:
         return None
-    eye = torch.eye(corr.shape[0], dtype=corr.dtype, device=corr.device)
-    linv = torch.linalg.solve_triangular(chol, eye, upper=False)
-    lower = 1.0 / float(linv.square().sum())
-    if not lower > rank_tol * float(torch.linalg.matrix_norm(corr)):
-        return None
-    return chol
+    g = torch.Generator(device=a.device).manual_seed(0)
+    bv = b @ torch.randn(d, p, generator=g, dtype=a.dtype, device=a.device)
+    scale = 1.0 / math.sqrt(floor)
+    for _ in range(iters):
+        q, r = torch.linalg.qr(torch.cholesky_solve(bv, chol_a))  # w = a^-1 b v = q r
+        aq = torch.linalg.solve_triangular(r, bv, upper=True, left=False)  # a q = b v r^-1
+        bq = b @ q
+        small_b, info = torch.linalg.cholesky_ex(symmetric_part(q.T @ bq))
+        if int(info) != 0 or not bool(torch.isfinite(aq).all()):
+            return None
+        h = torch.linalg.solve_triangular(small_b, q.T @ aq, upper=False)
+        h = torch.linalg.solve_triangular(small_b, h.T, upper=False)  # L^-1 q'aq L^-T
+        theta, s = torch.linalg.eigh(symmetric_part(h))
+        c = torch.linalg.solve_triangular(small_b.T, s, upper=True)  # b-orthonormal
+        v, bv = q @ c, bq @ c
+        resid = (aq @ c[:, :k] - bv[:, :k] * theta[:k]).norm(dim=0) * scale
+        if float(resid.max()) <= tol:
+            return theta[:k], v[:, :k]
+    return None
+
+
+def symmetric_part(m: Tensor) -> Tensor:
+    """(m + m^T) / 2."""
+    return (m + m.T) * 0.5
 
 
 #: `slowest` uses subspace iteration from this size on (smaller: a full eigh is cheap)

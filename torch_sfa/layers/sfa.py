@@ -8,7 +8,16 @@ import torch
 from torch import Tensor
 
 from .base import FitStats, ProjectionLayer
-from .linalg import Moments, Sphere, add_gram, fix_signs, output_count, slowest, symmetric
+from .linalg import (
+    FLOAT32_PRODUCT_PENCIL_TOL,
+    PENCIL_TOL,
+    Moments,
+    Sphere,
+    add_gram,
+    fix_signs,
+    output_count,
+    symmetric,
+)
 
 #: time steps are processed in blocks of about this many elements (float64 copies)
 _BLOCK_ELEMENTS = 1 << 23
@@ -116,6 +125,15 @@ class SFA(ProjectionLayer):
         super().__init__(out_features, clip=clip, rank_tol=rank_tol)
         self._use_products(matmul_dtype)
 
+    @property
+    def pencil_tol(self) -> float:
+        """The residual at which the iterative solve of a large input stops
+        (`linalg.pencil_slowest`): float64 rounding, or with float32 products the level of
+        their own rounding."""
+        if self.matmul_dtype == torch.float32:
+            return FLOAT32_PRODUCT_PENCIL_TOL
+        return PENCIL_TOL
+
     def _start_stats(self, x: Tensor) -> SFAStats:
         n, t, d = x.shape
         dscatter = torch.zeros(d, d, dtype=torch.float64, device=x.device)
@@ -176,8 +194,8 @@ class SFA(ProjectionLayer):
         sphere = Sphere.of(cov, self.solve_tol, name)
         deficit = sphere.deficit
         k = output_count(name, self.out_features, sphere.rank, deficit, cov.shape[0], self.clip)
-        dvals, dvecs = slowest(sphere.reduce(dcov), k)
+        dvals, directions = sphere.slowest(dcov, k, self.pencil_tol)
         self.mean = mean
-        self.projection = fix_signs(sphere.expand(dvecs))
+        self.projection = fix_signs(directions)
         self.delta = dvals[:k].clamp_min(0)
         self.rank_deficit = torch.tensor(deficit, device=mean.device)
