@@ -16,8 +16,11 @@ D x D covariance).
 
 The data is a Gaussian blob doing a random walk on a size x size image (float32,
 rendered in torch, in chunks). The roofline is the unavoidable work of the stack's first
-SFA layer measured in the same process: the two covariance products X^T X and dX^T dX
-over all chunks (in the SFA's matmul dtype) plus its two eigh calls.
+SFA layer, measured in the same process (issue 12's definition): the two covariance
+products X^T X and dX^T dX of every chunk (full matrix products in the SFA's matmul
+dtype), one Cholesky factorisation of the D x D covariance and one solve for the kept
+eigenpairs (the faster of a full eigh and `linalg.pencil_slowest`, the subset solver the
+fit uses). ``--matmul-dtype`` defaults to the stack's own (`sfa_stack`: float32).
 
 OMP_WAIT_POLICY defaults to PASSIVE here: on a shared 2-core machine spinning OpenMP
 threads make LAPACK's eigh up to 10x slower and the timings meaningless.
@@ -42,7 +45,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # its helper _mdp
 import torch  # noqa: E402
 from _mdp import run_mdp  # noqa: E402
 
-from torch_sfa import SFA, fit, is_fittable, sfa_stack  # noqa: E402
+from torch_sfa import fit, is_fittable, sfa_stack  # noqa: E402
+from torch_sfa.layers import linalg  # noqa: E402
 
 
 def blob_frames(frames: int, size: int, *, seed: int, device: torch.device) -> torch.Tensor:
@@ -65,37 +69,37 @@ def sync(device: torch.device) -> None:
         torch.cuda.synchronize(device)
 
 
-def stack(seed: int, matmul_dtype: torch.dtype) -> torch.nn.Sequential:
-    model = sfa_stack(seed=seed)
-    for m in model:
-        if isinstance(m, SFA):
-            m.matmul_dtype = matmul_dtype
-    return model
+def stack(seed: int, matmul_dtype: str | None) -> torch.nn.Sequential:
+    """The thesis stack, its SFA products in ``matmul_dtype`` (None: `sfa_stack`'s default)."""
+    if matmul_dtype is None:
+        return sfa_stack(seed=seed)
+    return sfa_stack(seed=seed, matmul_dtype=matmul_dtype)
 
 
-def roofline(chunks: list[torch.Tensor], dtype: torch.dtype, rank: int) -> float:
-    """Seconds for the first layer's two products per chunk and its two eigh calls."""
+def roofline(chunks: list[torch.Tensor], dtype: torch.dtype, k: int = 32) -> float:
+    """Seconds of the first layer's unavoidable work: its two products per chunk, one
+    Cholesky of the covariance and one solve for its k slowest eigenpairs."""
     device = chunks[0].device
     d = chunks[0].shape[1]
     shift = chunks[0].double().mean(0).to(dtype)
     acc = torch.zeros(d, d, dtype=torch.float64, device=device)
+    dacc = torch.zeros(d, d, dtype=torch.float64, device=device)
     sync(device)
     t0 = time.perf_counter()
     for c in chunks:
         x = c.to(dtype) - shift
         dx = x[1:] - x[:-1]
         acc += x.T @ x
-        acc += dx.T @ dx
+        dacc += dx.T @ dx
     sync(device)
     t_mm = time.perf_counter() - t0
-    a = acc / acc.diagonal().mean() + torch.eye(d, dtype=torch.float64, device=device)
-    b = a[:rank, :rank].clone()
-    sync(device)
-    t0 = time.perf_counter()
-    torch.linalg.eigh(a)
-    torch.linalg.eigh(b)
-    sync(device)
-    return t_mm + time.perf_counter() - t0
+    eye = torch.eye(d, dtype=torch.float64, device=device)
+    cov = acc / acc.diagonal().mean() + 1e-3 * eye  # the blob's constant pixels: SFA's Noise
+    dcov = dacc / acc.diagonal().mean() + 1e-3 * eye
+    t_chol = timed(device, lambda: torch.linalg.cholesky(cov))
+    t_eigh = timed(device, lambda: torch.linalg.eigh(cov))
+    t_sub = timed(device, lambda: linalg.pencil_slowest(dcov, cov, k, floor=1e-3 * 0.99))
+    return t_mm + t_chol + min(t_eigh, t_sub)
 
 
 def timed(device: torch.device, f) -> float:
@@ -199,7 +203,7 @@ def main() -> None:
     p.add_argument("--frames", type=int, default=20000)
     p.add_argument("--size", type=int, default=50)
     p.add_argument("--chunk", type=int, default=2000)
-    p.add_argument("--matmul-dtype", default="float64", choices=["float64", "float32"])
+    p.add_argument("--matmul-dtype", default=None, choices=["float64", "float32"])
     p.add_argument("--reps", type=int, default=20)
     p.add_argument("--stream", action="store_true", help="also time fitting from a stream")
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads")
@@ -211,7 +215,8 @@ def main() -> None:
     if args.threads:
         torch.set_num_threads(args.threads)
     device = torch.device(args.device)
-    mm_dtype = getattr(torch, args.matmul_dtype)
+    mm_dtype = args.matmul_dtype
+    products = stack(0, mm_dtype)[1].matmul_dtype  # what the SFA layers use
 
     frames = blob_frames(args.frames, args.size, seed=0, device=device)
     chunks = list(frames.split(args.chunk))
@@ -220,14 +225,14 @@ def main() -> None:
     print(
         f"load={load} OMP_WAIT_POLICY={os.environ['OMP_WAIT_POLICY']} device={device} "
         f"threads={torch.get_num_threads()} frames={args.frames} "
-        f"features={d} chunk={args.chunk} matmul_dtype={args.matmul_dtype}"
+        f"features={d} chunk={args.chunk} matmul_dtype={str(products).split('.')[-1]}"
     )
     if device.type == "cuda":
         torch.cuda.reset_peak_memory_stats(device)
 
     rss_data = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     if not args.fit_only:
-        t_roof_before = roofline(chunks, mm_dtype, d)  # Noise fills constant pixels
+        t_roof_before = roofline(chunks, products)
     fits = []
     for _ in range(args.repeats):
         model = stack(0, mm_dtype).to(device)
@@ -244,13 +249,12 @@ def main() -> None:
         print(f"MDP 3.6 fit seconds: {t_mdp:.2f}  (same frames and chunks, {args.mdp_python})")
         print(f"MDP / torch_sfa:   {t_mdp / t_fit:.2f}x  (target >= 4)")
     if not args.fit_only:
-        rank = d - int(model[1].rank_deficit)
-        t_roof = 0.5 * (t_roof_before + roofline(chunks, mm_dtype, rank))  # load drifts
+        t_roof = 0.5 * (t_roof_before + roofline(chunks, products))  # load drifts
         print(
             f"roofline seconds:  {t_roof:.2f}  (mean of a run before and after the fit; "
-            f"layer 1: 2 products x {len(chunks)} chunks + eigh {d} + eigh {rank})"
+            f"layer 1: 2 products x {len(chunks)} chunks + cholesky {d} + 32 eigenpairs)"
         )
-        print(f"fit / roofline:    {t_fit / t_roof:.2f}  (target <= 1.5)")
+        print(f"fit / roofline:    {t_fit / t_roof:.2f}  (target <= 1.3)")
     if args.parts:
         rows = parts(chunks, stack(0, mm_dtype).to(device))
         total = sum(t for name, t in rows if not name.startswith("piece"))

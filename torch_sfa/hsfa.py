@@ -25,7 +25,13 @@ from torch import Tensor, nn
 from .errors import ArgumentError
 from .fitting import run_layers
 from .layers import SFA, FieldSFA, JoinFields, Noise, PolynomialExpansion, Switchboard
-from .layers.arguments import check_int, check_nonnegative, check_positive, check_seed
+from .layers.arguments import (
+    check_int,
+    check_matmul_dtype,
+    check_nonnegative,
+    check_positive,
+    check_seed,
+)
 from .layers.base import ProjectionLayer
 from .layers.fields import field_offsets
 
@@ -271,9 +277,7 @@ def hsfa_stack(
         if top_noise_std is None
         else check_nonnegative(owner, "top_noise_std", top_noise_std)
     )
-    dtype = {"float32": torch.float32, "float64": torch.float64}.get(str(matmul_dtype))
-    if dtype is None:
-        raise ArgumentError(owner, "matmul_dtype", matmul_dtype, "must be float32 or float64")
+    dtype = check_matmul_dtype(owner, "matmul_dtype", matmul_dtype)
     shape = tuple(image_shape)
     if channels_first:
         if len(shape) != 3:

@@ -31,6 +31,7 @@ from .layers.arguments import (
     check_choice,
     check_half_life,
     check_int,
+    check_matmul_dtype,
 )
 from .layers.base import fitting_mode, is_fittable
 from .layers.data import check_starts
@@ -122,9 +123,11 @@ def online_sfa_stack(
     window: int | None = None,
     solve_every: int = 10_000,
     align: str = "match",
+    matmul_dtype: str = "float32",
 ) -> nn.Sequential:
     """`torch_sfa.sfa_stack` with `OnlineSFA` layers (``half_life`` or ``window``,
-    ``solve_every``, ``align``): the same layers and the same batch fit, then `update`."""
+    ``solve_every``, ``align``): the same layers and the same batch fit (``matmul_dtype``
+    as there), then `update`."""
     owner = "online_sfa_stack"
     settings = ThesisStack.checked(
         owner,
@@ -140,6 +143,7 @@ def online_sfa_stack(
     half_life = check_half_life(owner, "half_life", half_life)
     solve_every = check_int(owner, "solve_every", solve_every)
     align = check_choice(owner, "align", align, ALIGNMENTS)
+    dtype = check_matmul_dtype(owner, "matmul_dtype", matmul_dtype)
     if window is not None:
         window = check_int(owner, "window", window)
         if not math.isinf(half_life):
@@ -154,6 +158,7 @@ def online_sfa_stack(
             window=window,
             solve_every=solve_every,
             align=align,
+            matmul_dtype=dtype,
         )
 
     return settings.build(sfa)

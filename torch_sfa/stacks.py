@@ -17,6 +17,7 @@ from .layers import PCA, SFA, FastICA, Noise, PolynomialExpansion
 from .layers.arguments import (
     check_choice,
     check_int,
+    check_matmul_dtype,
     check_nonnegative,
     check_positive,
     check_seed,
@@ -47,6 +48,7 @@ def sfa_stack(
     seed: int | None = None,
     input_noise_std: float = INPUT_NOISE_STD,
     input_noise_relative: Relative | bool = INPUT_NOISE_RELATIVE,
+    matmul_dtype: str = "float32",
 ) -> nn.Sequential:
     """Noise -> SFA(out) -> [Noise -> PolynomialExpansion(degree) -> SFA(out)] x (layers-1).
 
@@ -55,7 +57,10 @@ def sfa_stack(
     `Noise` ``relative`` choice: "none", "feature", "total", or False/True). With a seed,
     the i-th Noise layer uses seed + i (reproducible fits); None uses torch's global RNG.
     Every SFA gives at most ``out_features`` (``clip=True``): fewer where its input has
-    lower rank (5x5 images).
+    lower rank (5x5 images). Their chunk products are float32 by default (``matmul_dtype``;
+    the sums stay float64): twice as fast as float64 on image data, and the input noise
+    the stack adds is far above their rounding (docs/results.md, "Layers: rank decisions
+    and fit speed", for the accuracy against a float64 fit).
 
     Args:
         layers: the number of SFA layers (>= 1); all but the first follow an expansion.
@@ -66,6 +71,7 @@ def sfa_stack(
         seed: seed of the noise layers; None: torch's global RNG.
         input_noise_std: the noise on the raw input (0.5% of its total std by default).
         input_noise_relative: how ``input_noise_std`` scales.
+        matmul_dtype: ``"float32"`` or ``"float64"``: the SFA layers' chunk products.
 
     Returns:
         An unfitted ``nn.Sequential`` mapping ``(..., T, D)`` to ``(..., T, out_features)``.
@@ -96,7 +102,8 @@ def sfa_stack(
         input_noise_std,
         input_noise_relative,
     )
-    return settings.build(lambda: SFA(settings.out_features, clip=True))
+    dtype = check_matmul_dtype("sfa_stack", "matmul_dtype", matmul_dtype)
+    return settings.build(lambda: SFA(settings.out_features, clip=True, matmul_dtype=dtype))
 
 
 class ThesisStack(NamedTuple):

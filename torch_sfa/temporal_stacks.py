@@ -48,6 +48,7 @@ def temporal_sfa_stack(
     seed: int | None = None,
     input_noise_std: float = INPUT_NOISE_STD,
     input_noise_relative: Relative | bool = INPUT_NOISE_RELATIVE,
+    matmul_dtype: str = "float32",
 ) -> nn.Sequential:
     """`sfa_stack` with one temporal layer inserted ``at`` the input (after the input
     Noise, before the first SFA) or after the first SFA (``first_sfa``, on its
@@ -82,6 +83,7 @@ def temporal_sfa_stack(
         seed=seed,
         input_noise_std=input_noise_std,
         input_noise_relative=input_noise_relative,
+        matmul_dtype=matmul_dtype,
     )
     if temporal == "none":
         return stack
@@ -102,5 +104,6 @@ def temporal_sfa_stack(
     if at == "input":
         mods.insert(1, layer)  # the first SFA reduces its output
     else:  # a linear SFA reduces it before the next quadratic expansion
-        mods[2:2] = [layer, SFA(out_features, clip=True)]
+        reduce = SFA(out_features, clip=True, matmul_dtype=stack[1].matmul_dtype)
+        mods[2:2] = [layer, reduce]
     return nn.Sequential(*mods)

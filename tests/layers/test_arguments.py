@@ -48,12 +48,22 @@ SFA_STACK = [
     ("noise_relative", 1),
     ("input_noise_relative", "relative"),
     ("seed", "0"),
+    ("matmul_dtype", "half"),
+    ("matmul_dtype", torch.float16),
 ]
 
 
 @pytest.mark.parametrize(("name", "value"), SFA_STACK, ids=[f"{n}={v!r}" for n, v in SFA_STACK])
 def test_sfa_stack_names_its_own_argument(name, value):
     _raises(lambda: sfa_stack(**{name: value}), "sfa_stack", name, value)
+
+
+def test_sfa_stack_products_are_float32_unless_asked():
+    dtypes = {m.matmul_dtype for m in sfa_stack(layers=2) if isinstance(m, SFA)}
+    assert dtypes == {torch.float32}
+    for given in ("float64", torch.float64):
+        stack = sfa_stack(layers=2, matmul_dtype=given)
+        assert {m.matmul_dtype for m in stack if isinstance(m, SFA)} == {torch.float64}
 
 
 def test_sfa_stack_checks_arguments_of_layers_it_does_not_build():

@@ -240,10 +240,12 @@ def test_update_errors():
 
 
 # -- the stack ---------------------------------------------------------------------------
-def test_online_stack_fits_like_the_thesis_stack():
+@pytest.mark.parametrize("dtype", ["float32", "float64"])
+def test_online_stack_fits_like_the_thesis_stack(dtype):
     x = _signals(n=8, t=400, d=10).float()
-    batch = ts.fit(ts.sfa_stack(layers=2, out_features=4, seed=0), x)
-    online = ts.fit(online_sfa_stack(layers=2, out_features=4, seed=0), x)
+    batch = ts.fit(ts.sfa_stack(layers=2, out_features=4, seed=0, matmul_dtype=dtype), x)
+    online = ts.fit(online_sfa_stack(layers=2, out_features=4, seed=0, matmul_dtype=dtype), x)
+    assert all(m.matmul_dtype == getattr(torch, dtype) for m in online_layers(online))
     torch.testing.assert_close(online(x), batch(x), rtol=0, atol=1e-5)
     assert len(online_layers(online)) == 2
 
@@ -286,8 +288,8 @@ def _span_residual(y: torch.Tensor, ref: torch.Tensor) -> float:
 def test_sweep_refits_one_layer_at_a_time_on_the_current_lower_layers():
     x = _stationary(n=8, t=1500, d=10).float()
     blocks = [x[:, a : a + 250] for a in range(500, 1500, 250)]  # 2000 frames each
-    quiet = {"noise_std": 0.0, "input_noise_std": 0.0}
-    stack = online_sfa_stack(layers=2, out_features=4, window=2000, solve_every=2000, **quiet)
+    exact = {"noise_std": 0.0, "input_noise_std": 0.0, "matmul_dtype": "float64"}
+    stack = online_sfa_stack(layers=2, out_features=4, window=2000, solve_every=2000, **exact)
     ts.fit(stack, x[:, :500])
     first, second = online_layers(stack)
     update(stack, blocks[0], schedule="sweep")  # layer 1's turn

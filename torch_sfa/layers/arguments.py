@@ -11,6 +11,8 @@ from collections.abc import Collection
 from numbers import Integral, Real
 from typing import Any, TypeVar
 
+import torch
+
 from ..errors import ArgumentError
 
 T = TypeVar("T")
@@ -79,3 +81,16 @@ def check_half_life(owner: str, name: str, value: Any) -> float:
     if not _is_real(value) or math.isnan(value) or value <= 0:
         raise ArgumentError(owner, name, value, "must be a number > 0 (inf: never forget)")
     return float(value)
+
+
+#: the chunk-product dtypes a factory takes by name (config values are strings)
+MATMUL_DTYPES = {"float32": torch.float32, "float64": torch.float64}
+
+
+def check_matmul_dtype(owner: str, name: str, value: Any) -> torch.dtype:
+    """A layer's chunk-product dtype, given as ``"float32"`` / ``"float64"`` or the torch
+    dtype itself."""
+    for key, dtype in MATMUL_DTYPES.items():
+        if value is dtype or (isinstance(value, str) and value == key):
+            return dtype
+    raise ArgumentError(owner, name, value, "must be float32 or float64")
