@@ -10,6 +10,7 @@ from .layers import (
     FastICA,
     FieldSFA,
     FitLayer,
+    IncSFA,
     JoinFields,
     Noise,
     NotFittedError,
@@ -27,6 +28,7 @@ from .stacks import hsfa_stack, pca_ica_stack, pca_stack, sfa_stack
 __all__ = [
     "SFA",
     "OnlineSFA",
+    "IncSFA",
     "PolynomialExpansion",
     "QuadraticExpansion",
     "Noise",

@@ -1,5 +1,6 @@
 """Online learning of a whole stack: `update` feeds one chunk through a stack whose
-`OnlineSFA` layers keep learning; `online_sfa_stack` is the thesis stack built from them.
+`OnlineSFA` or `IncSFA` layers keep learning; `online_sfa_stack` is the thesis stack built
+from either.
 
 How a stack stays consistent while its layers adapt: a layer's statistics hold its input
 as the lower layers produced it when each frame came in.
@@ -16,6 +17,13 @@ as the lower layers produced it when each frame came in.
   overfit, their solutions jump between solves and the mix degrades the stack.
 
 A layer that has not solved yet stops the pass: the layers above it wait for its outputs.
+
+`IncSFA` layers (covariance-free, no periodic solve: a small exact solve after every chunk)
+learn from every chunk that reaches them under both schedules: each chunk changes them by
+its share of the memory only, so a layer above sees its input drift continuously, and its
+own forgetting bounds how many past lower solutions its statistics mix (the cascade's
+consistency argument). The schedule only decides among the `OnlineSFA` layers. An IncSFA
+layer counts as solved from its first chunk (``solves`` counts its chunks).
 """
 
 from __future__ import annotations
@@ -26,7 +34,7 @@ from torch import Tensor, nn
 
 from .errors import ArgumentError
 from .fitting import TRAIN_DURING_FIT, _apply, leaves
-from .layers import OnlineSFA
+from .layers import IncSFA, OnlineSFA
 from .layers.arguments import (
     check_choice,
     check_half_life,
@@ -38,12 +46,18 @@ from .layers.noise import Relative
 from .layers.online_sfa import ALIGNMENTS
 from .stacks import INPUT_NOISE_RELATIVE, INPUT_NOISE_STD, NOISE_RELATIVE, NOISE_STD, ThesisStack
 
-__all__ = ["update", "online_layers", "online_sfa_stack", "SCHEDULES"]
+__all__ = ["update", "online_layers", "online_sfa_stack", "SCHEDULES", "KINDS"]
 
 
-def online_layers(module: nn.Module) -> list[OnlineSFA]:
-    """The `OnlineSFA` layers of a (nested) nn.Sequential, bottom-up."""
-    return [m for m in leaves(module) if isinstance(m, OnlineSFA)]
+#: the layers that learn online
+ONLINE_LAYERS = (OnlineSFA, IncSFA)
+#: what `online_sfa_stack` builds its SFA layers from
+KINDS = ("exact", "incsfa")
+
+
+def online_layers(module: nn.Module) -> list[OnlineSFA | IncSFA]:
+    """The `OnlineSFA` and `IncSFA` layers of a (nested) nn.Sequential, bottom-up."""
+    return [m for m in leaves(module) if isinstance(m, ONLINE_LAYERS)]
 
 
 #: how `update` shares a chunk among the OnlineSFA layers of a stack
@@ -62,6 +76,9 @@ def update(
     `torch_sfa.fit` (Noise and dropout in training mode, the rest in eval mode). A fittable
     layer that cannot learn online (e.g. SFA) must be fitted already and stays as it is.
 
+    `IncSFA` layers update from every chunk that reaches them, under both schedules (see
+    the module docstring).
+
     ``schedule``: ``"cascade"``: every `OnlineSFA` updates from its input (and re-solves
     when due). ``"sweep"``: only one layer learns at a time, the one with the fewest solves
     (the lowest on ties), so layers take turns bottom-up, one ``solve_every`` block each;
@@ -69,24 +86,26 @@ def update(
     every solve is batch SFA on the last block exactly as the current lower layers
     produce it (a streamed refit, layer by layer), and a frame costs one layer's products.
 
-    Returns the module in eval mode. Raises TypeError for a module with no `OnlineSFA`.
+    Returns the module in eval mode. Raises TypeError for a module with neither
+    `OnlineSFA` nor `IncSFA` layers.
     """
     layers = leaves(module)
-    online = [m for m in layers if isinstance(m, OnlineSFA)]
-    if not online:
+    if not any(isinstance(m, ONLINE_LAYERS) for m in layers):
         raise TypeError(
-            f"update: {type(module).__name__} holds no OnlineSFA layer; nothing learns online"
+            f"update: {type(module).__name__} holds no OnlineSFA or IncSFA layer; "
+            "nothing learns online"
         )
     if schedule not in SCHEDULES:
         raise ValueError(f"update: schedule must be one of {SCHEDULES}, got {schedule!r}")
+    exact = [m for m in layers if isinstance(m, OnlineSFA)]
     active = None
-    if schedule == "sweep":
-        solves = [m.solves for m in online]
-        active = online[solves.index(min(solves))]
+    if schedule == "sweep" and exact:
+        solves = [m.solves for m in exact]
+        active = exact[solves.index(min(solves))]
     starts = check_starts("update", episode_starts, chunk)
     module.train()
     for m in layers:
-        if not isinstance(m, (OnlineSFA, *TRAIN_DURING_FIT)):
+        if not isinstance(m, (*ONLINE_LAYERS, *TRAIN_DURING_FIT)):
             m.eval()
     try:
         with fitting_mode():
@@ -98,10 +117,13 @@ def update(
                         if not m.is_fitted or m is active:
                             break  # the layers above wait for its first solve / their turn
                     m.eval()
+                elif isinstance(m, IncSFA):
+                    m.update(x, starts)
+                    m.eval()
                 elif is_fittable(m) and not getattr(m, "is_fitted", True):
                     raise ValueError(
                         f"update: {type(m).__name__} is not fitted and cannot learn online; "
-                        "fit the stack first (torch_sfa.fit) or use OnlineSFA"
+                        "fit the stack first (torch_sfa.fit) or use OnlineSFA or IncSFA"
                     )
                 x, starts = _apply(m, x, starts)
     finally:
@@ -122,9 +144,14 @@ def online_sfa_stack(
     window: int | None = None,
     solve_every: int = 10_000,
     align: str = "match",
+    kind: str = "exact",
+    whiten_dim: int = 64,
 ) -> nn.Sequential:
-    """`torch_sfa.sfa_stack` with `OnlineSFA` layers (``half_life`` or ``window``,
-    ``solve_every``, ``align``): the same layers and the same batch fit, then `update`."""
+    """`torch_sfa.sfa_stack` with online layers: the same layers and the same batch fit,
+    then `update`. ``kind="exact"``: `OnlineSFA` layers (``half_life`` or ``window``,
+    ``solve_every``, ``align``); ``kind="incsfa"``: `IncSFA` layers (``half_life``,
+    ``align``, ``whiten_dim``: an upper bound, clipped to each layer's input width;
+    ``window`` must be None and ``solve_every`` is not used)."""
     owner = "online_sfa_stack"
     settings = ThesisStack.checked(
         owner,
@@ -140,6 +167,26 @@ def online_sfa_stack(
     half_life = check_half_life(owner, "half_life", half_life)
     solve_every = check_int(owner, "solve_every", solve_every)
     align = check_choice(owner, "align", align, ALIGNMENTS)
+    kind = check_choice(owner, "kind", kind, KINDS)
+    whiten_dim = check_int(owner, "whiten_dim", whiten_dim)
+    if kind == "incsfa":
+        if window is not None:
+            why = "is not supported with kind='incsfa' (IncSFA forgets with half_life only)"
+            raise ArgumentError(owner, "window", window, why)
+        if whiten_dim < settings.out_features:
+            why = f"must be >= out_features ({settings.out_features})"
+            raise ArgumentError(owner, "whiten_dim", whiten_dim, why)
+
+        def inc() -> IncSFA:
+            return IncSFA(
+                settings.out_features,
+                whiten_dim=whiten_dim,
+                half_life=half_life,
+                align=align,
+                clip=True,
+            )
+
+        return settings.build(inc)
     if window is not None:
         window = check_int(owner, "window", window)
         if not math.isinf(half_life):

@@ -7,6 +7,7 @@ from .expansion import PolynomialExpansion, QuadraticExpansion
 from .field_sfa import FieldSFA
 from .fields import JoinFields, Switchboard
 from .ica import FastICA
+from .inc_sfa import IncSFA
 from .noise import Noise
 from .online_sfa import OnlineSFA
 from .sfa import SFA
@@ -20,6 +21,7 @@ __all__ = [
     "is_fittable",
     "SFA",
     "OnlineSFA",
+    "IncSFA",
     "PolynomialExpansion",
     "QuadraticExpansion",
     "Noise",
