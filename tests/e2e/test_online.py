@@ -141,3 +141,36 @@ def test_only_torch_tasks_drift(tiny):
     with pytest.raises(ConfigError) as err:
         build(tiny("task=ale_pong", "task.drift.at_episode=5", "task.drift.image_size=20"))
     assert err.value.key == "task.name"
+
+
+def test_incsfa_features_compose_learn_and_resume(tiny, tmp_path):
+    """features=sfa_incsfa: the thesis stack of IncSFA layers, fitted in the SFA phase, then
+    learning from every online walk; a stopped run resumes to the same figures."""
+    incsfa = ("features=sfa_incsfa", "features.stack.half_life=1000", *ONLINE[3:])
+    exp = build(tiny(*incsfa))
+    layers = online_layers(exp.features.stack(0))
+    assert len(layers) == 2 and all(type(m).__name__ == "IncSFA" for m in layers)
+    full = run(tiny(*incsfa, name="full"))
+    assert all(len(v) == 3 and all(0 <= x <= 1 for x in v) for v in full["online_corr"].values())
+    saved = torch.load(tmp_path / "full" / "checkpoint.pt", weights_only=True)
+    extra = [k for k in saved["pipeline"]["stack"] if k.endswith("_extra_state")]
+    assert extra and all(saved["pipeline"]["stack"][k]["solves"] == 4 for k in extra)  # fit + 3
+    stopped = run(tiny(*incsfa, "rl.stop_after_episodes=3", name="part"))
+    assert stopped["interrupted"]
+    resumed = run(tiny(*incsfa, "resume=true", name="part"))
+    assert resumed["online_corr"] == full["online_corr"]
+    assert resumed["reward_curve"] == full["reward_curve"]
+
+
+@pytest.mark.parametrize(
+    ("override", "key"),
+    [
+        ("features.stack.kind=other", "features.stack.kind"),
+        ("features.stack.whiten_dim=8", "features.stack.whiten_dim"),
+        ("features.stack.window=64", "features.stack.window"),
+    ],
+)
+def test_bad_incsfa_settings_name_the_key(tiny, override, key):
+    with pytest.raises(ConfigError) as err:
+        build(tiny("features=sfa_incsfa", override))
+    assert err.value.key == key
