@@ -16,7 +16,11 @@ component) on a fresh analysis walk of the world the features face.
    sampling spread an online stack's fluctuations compare with.
 3. Throughput: ``update`` frames/s on one thread without solves, per schedule, and the
    seconds of one solve per layer.
-4. RL (``--parts rl``): ``train.py`` with the drift at ``--rl-drift-at`` and the online walk,
+4. IncSFA (``--parts incsfa_stationary,incsfa_drift,incsfa_speed``): the same three
+   measurements for ``online_sfa_stack(kind="incsfa")`` at each ``--whiten-dims`` value
+   (half-life ``--inc-half-life``), its throughput as a ratio against the exact sweep
+   measured in the same run.
+5. RL (``--parts rl``): ``train.py`` with the drift at ``--rl-drift-at`` and the online walk,
    once with the frozen thesis stack (``features=sfa``, only measured) and once with
    ``features=sfa_online`` (same seeds), into ``--rl-dir``/{frozen,online} (runs that have a
    metrics.json are read, not rerun); prints the reward and the correlations per block of
@@ -24,6 +28,7 @@ component) on a fresh analysis walk of the world the features face.
 
     python benchmarks/results_online.py --image-size 10 --drift camera_x=1
     python benchmarks/results_online.py --parts rl --rl-dir outputs/runs/online_drift
+    python benchmarks/results_online.py --parts incsfa_stationary,incsfa_drift,incsfa_speed
 """
 
 from __future__ import annotations
@@ -83,6 +88,8 @@ def main() -> None:
     ap.add_argument("--schedule", default="sweep", choices=("sweep", "cascade"))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--parts", default="stationary,drift,speed")
+    ap.add_argument("--whiten-dims", default="32,64", help="IncSFA parts: whiten_dim values")
+    ap.add_argument("--inc-half-life", type=float, default=96000, help="IncSFA parts: frames")
     ap.add_argument("--rl-dir", default="outputs/runs/online_drift")
     ap.add_argument("--rl-episodes", type=int, default=1000)
     ap.add_argument("--rl-drift-at", type=int, default=300)
@@ -116,6 +123,12 @@ def main() -> None:
         )
         return ts.fit(stack, train.inputs, episode_starts=train.starts)
 
+    def incsfa(whiten_dim: int) -> torch.nn.Sequential:
+        stack = online_sfa_stack(
+            seed=a.seed, kind="incsfa", whiten_dim=whiten_dim, half_life=a.inc_half_life
+        )
+        return ts.fit(stack, train.inputs, episode_starts=train.starts)
+
     def stream(stack, data, measure) -> list[tuple[int, list[float]]]:
         out, done = [], 0
         for t0 in range(0, data.inputs.shape[1], a.steps):
@@ -126,6 +139,7 @@ def main() -> None:
                 out.append((done, measure(stack)))
         return out
 
+    dims = [int(v) for v in a.whiten_dims.split(",")]
     train = walk(task, exp.collect.frames, "collect")
     fresh = walk(task, exp.analysis.frames, "analysis")
     corr_names = " / ".join(COMPONENTS)
@@ -168,7 +182,8 @@ def main() -> None:
             print(f"| {n} | {fmt(c)} | {'yes' if ok else 'no'} |")
         print(f"recovered after: {recovered if recovered is not None else 'not within'} frames")
 
-    if "speed" in parts:
+    speed_parts = {"speed", "incsfa_speed"} & parts
+    if speed_parts:
         more = walk(task, envs * 500, "speed")
         steps = range(0, more.inputs.shape[1], a.steps)
         chunks = [(more.inputs[:, t : t + a.steps], more.starts[:, t : t + a.steps]) for t in steps]
@@ -205,6 +220,42 @@ def main() -> None:
             m.solve()
             solves.append(time.perf_counter() - t0)
         print(f"\nsolve seconds per layer (bottom-up): {', '.join(f'{t:.3f}' for t in solves)}")
+        if "incsfa_speed" in parts:
+            print("\n| IncSFA, whiten_dim | update frames/s (1 thread, median chunk) | "
+                  "ratio to the exact sweep |\n|---|---|---|")  # fmt: skip
+            for p in dims:
+                inc = frames / median_time(incsfa(p), "cascade")
+                print(f"| {p} | {inc:,.0f} | {inc / sweep:.2f} |")
+
+    if "incsfa_stationary" in parts:
+        more = walk(task, a.frames, "online")
+        for p in dims:
+            stack = incsfa(p)
+            fitted = table_corr(stack, fresh, names)
+            curve = stream(stack, more, lambda s: table_corr(s, fresh, names))
+            print(f"\nIncSFA whiten_dim {p}, half_life {a.inc_half_life:g}, fitted then updated")
+            print("\n| frames of updates | IncSFA | largest |diff| to batch |\n|---|---|---|")
+            gap = max(abs(x - y) for x, y in zip(fitted, before, strict=True))
+            print(f"| 0 (the fit) | {fmt(fitted)} | {gap:.3f} |")
+            for n, c in curve:
+                gap = max(abs(x - y) for x, y in zip(c, before, strict=True))
+                print(f"| {n} | {fmt(c)} | {gap:.3f} |")
+
+    if "incsfa_drift" in parts:
+        fresh_after = walk(drifted, exp.analysis.frames, "analysis-drift")
+        print(f"\ndrift {' '.join(a.drift)}: frozen batch stack "
+              f"{fmt(table_corr(batch, fresh_after, names))}")  # fmt: skip
+        after = walk(drifted, a.frames, "online-drift")
+        for p in dims:
+            curve = stream(incsfa(p), after, lambda s: table_corr(s, fresh_after, names))
+            print(f"\nIncSFA whiten_dim {p}, half_life {a.inc_half_life:g}")
+            print("\n| frames after the drift | IncSFA | >= 0.9 of pre-drift |\n|---|---|---|")
+            recovered = None
+            for n, c in curve:
+                ok = all(x >= 0.9 * y for x, y in zip(c, before, strict=True))
+                recovered = n if ok and recovered is None else recovered
+                print(f"| {n} | {fmt(c)} | {'yes' if ok else 'no'} |")
+            print(f"recovered after: {recovered if recovered is not None else 'not within'} frames")
 
 
 def rl_part(a: argparse.Namespace) -> None:

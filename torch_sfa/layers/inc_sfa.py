@@ -15,7 +15,7 @@ from .arguments import check_choice, check_half_life, check_int
 from .base import FitStats, ProjectionLayer, fitting_mode
 from .data import SUPPORTED_DTYPES, as_sequences, check_data, check_starts
 from .linalg import fix_signs
-from .online_sfa import ALIGNMENTS, _greedy_match
+from .online_sfa import ALIGNMENTS, MATCH_MIN_CORR, _greedy_match
 from .sfa import _BLOCK_ELEMENTS, require_differences
 
 #: subspace iterations on the first chunk that start the principal subspace
@@ -76,11 +76,13 @@ class IncSFA(ProjectionLayer):
     ``out_features``, ``clip=True`` gives exact zero outputs for the missing ones (delta
     inf), otherwise the solve raises.
 
-    Precision: the products with the chunk run in ``matmul_dtype`` (float32 by default:
-    the chunk is centred on the running mean first, so the products are of O(1) numbers
-    and their rounding, ~1e-7 relative, is far below the sampling noise of a chunk), the
-    state is float64: the 1/n averages over millions of frames add increments below
-    float32's resolution, and the whitening divides by the smallest variances.
+    Precision: the products with the chunk run in ``matmul_dtype`` (float32 by default),
+    on the raw chunk (a centred copy would cost a pass over it); the mean comes off the
+    (N T, P) products in float64. Their rounding, ~1e-7 of |x| |U|, is far below a
+    chunk's sampling noise unless the input's mean is orders of magnitude above its spread
+    (then pass float64 or centre the input). The state is float64: the 1/n averages over
+    millions of frames add increments below float32's resolution, and the whitening
+    divides by the smallest variances.
 
     Buffers: ``mean`` (D,), ``projection`` (D, K), ``delta`` (K,) (forward is ``(x - mean)
     @ projection``, differentiable in x); the estimates (``U``, ``lam``, ``G``, weights,
@@ -262,15 +264,15 @@ class IncSFA(ProjectionLayer):
         a, ad = est["n"] * past, est["nd"] * past
         total = a + n * float(w.sum())
         u, lam, mean = est["U"], est["lam"], est["mean"]
-        xc = x.to(dt) - mean.to(dt)  # (N, T, D), centred on the old mean
-        wd = w.to(dt)
-        shift = torch.einsum("ntd,t->d", xc, wd).to(torch.float64) / total  # new - old mean
-        xf = xc.reshape(n * t, d)
-        y = (xf @ u.to(dt)).to(torch.float64).view(n, t, -1)  # (N, T, P) = xc U
+        # products with the raw chunk (no centred copy); the means come off in float64
+        xf = x.reshape(n * t, d).to(dt)
+        wf = w.to(dt).repeat(n)  # (N T,) the frames' weights, sequence-major
+        shift = ((wf @ xf).to(torch.float64) - n * float(w.sum()) * mean) / total  # new - old
+        y = (xf @ u.to(dt)).to(torch.float64).view(n, t, -1) - mean @ u  # (N, T, P): xc U
         # differences (projected on the old U), the first from the previous block's last frame
         keep = None if starts is None else ~starts
         if self._tail is not None:
-            prev = ((self._tail.to(dt) - mean.to(dt)) @ u.to(dt)).to(torch.float64)
+            prev = (self._tail.to(dt) @ u.to(dt)).to(torch.float64) - mean @ u
             dy = torch.cat([prev[:, None], y], 1).diff(dim=1)
             dw = w
         else:
@@ -284,9 +286,9 @@ class IncSFA(ProjectionLayer):
         nd = ad + float(kw.sum())
         # the candid step: V = (past covariance about the new mean + the block's) U
         ys = y - shift @ u  # (N, T, P): centred on the new mean, times U
-        wy = ys * w[:, None]
-        xty = (xf.T @ wy.reshape(n * t, -1).to(dt)).to(torch.float64)
-        xty -= torch.outer(shift, wy.sum((0, 1)))
+        wy = (ys * w[:, None]).reshape(n * t, -1)
+        xty = (xf.T @ wy.to(dt)).to(torch.float64)  # raw x^T w ys, then x -> x - new mean:
+        xty -= torch.outer(mean + shift, wy.sum(0))
         v = (a * (u * lam + torch.outer(shift, shift @ u)) + xty) / total
         q, r = torch.linalg.qr(v)
         ur, s, _ = torch.linalg.svd(r)
@@ -340,7 +342,9 @@ class IncSFA(ProjectionLayer):
             old_std = (pu_old * pu_old * lam[:, None]).sum(0).clamp_min(1e-300).sqrt()
             new_std = (pu_new * pu_new * lam[:, None]).sum(0).clamp_min(1e-300).sqrt()
             corr = cross / new_std[:, None] / old_std
-            order, sign = _greedy_match(corr, old_delta.argsort())
+            order, sign = _continued(corr)
+            if order is None:  # outputs swapped or replaced: the greedy matching
+                order, sign = _greedy_match(corr, old_delta.argsort())
             self.projection = new[:, order] * sign
             self.delta = self.delta[order]
         else:  # procrustes, within the usable outputs
@@ -388,6 +392,23 @@ class IncSFA(ProjectionLayer):
             f"whiten_dim={self.whiten_dim}, half_life={self.half_life:g}, "
             f"align={self.align!r}, " + super().extra_repr()
         )
+
+
+def _continued(corr: Tensor) -> tuple[Tensor | None, Tensor]:
+    """`_greedy_match` without its loop where the outputs just continue: when each new
+    output's best previous slot is a different one, each with |corr| >= MATCH_MIN_CORR,
+    the greedy matching takes exactly these pairs (largest first, none taken twice)."""
+    best = corr.abs().max(0)  # per previous slot j: the new output it is most like
+    k = corr.shape[0]
+    rows = corr.abs().argmax(1)  # per new output i: its best slot
+    order = best.indices
+    if bool((best.values >= MATCH_MIN_CORR).all()) and bool(
+        (rows[order] == torch.arange(k, device=corr.device)).all()
+    ):
+        sign = torch.sign(corr.gather(0, order[None])[0])
+        sign[sign == 0] = 1
+        return order, sign
+    return None, corr.new_ones(k)
 
 
 __all__ = ["IncSFA"]
