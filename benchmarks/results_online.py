@@ -19,7 +19,9 @@ component) on a fresh analysis walk of the world the features face.
 4. IncSFA (``--parts incsfa_stationary,incsfa_drift,incsfa_speed``): the same three
    measurements for ``online_sfa_stack(kind="incsfa")`` at each ``--whiten-dims`` value
    (half-life ``--inc-half-life``), its throughput as a ratio against the exact sweep
-   measured in the same run.
+   measured in the same run. ``--parts incsfa_wide``: one layer on a synthetic 1024-wide
+   stream whose slow sources carry the most variance (IncSFA's assumption), against
+   OnlineSFA's accumulation.
 5. RL (``--parts rl``): ``train.py`` with the drift at ``--rl-drift-at`` and the online walk,
    once with the frozen thesis stack (``features=sfa``, only measured) and once with
    ``features=sfa_online`` (same seeds), into ``--rl-dir``/{frozen,online} (runs that have a
@@ -100,6 +102,9 @@ def main() -> None:
         rl_part(a)
         return
     torch.set_num_threads(1)
+    if parts == {"incsfa_wide"}:
+        wide_part(a)
+        return
 
     overrides = ["task=pong", f"task.image_size={a.image_size}", f"seed={a.seed}"]
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
@@ -256,6 +261,50 @@ def main() -> None:
                 recovered = n if ok and recovered is None else recovered
                 print(f"| {n} | {fmt(c)} | {'yes' if ok else 'no'} |")
             print(f"recovered after: {recovered if recovered is not None else 'not within'} frames")
+
+
+def wide_part(a: argparse.Namespace, d: int = 1024, k: int = 4, n: int = 64) -> None:
+    """A wide synthetic stream where IncSFA's assumption holds (the slow sources carry the
+    most variance): k slow sinusoids and d - k white-noise sources of falling variance,
+    rotated by a random orthogonal matrix. One layer, `OnlineSFA` (accumulation only) vs
+    `IncSFA` at each ``--whiten-dims``: update frames/s (1 thread, median chunk of n x
+    ``--steps``) and the |corr| of the outputs with the sources after ``--frames``."""
+    g = torch.Generator().manual_seed(a.seed)
+    mix = torch.linalg.qr(torch.randn(d, d, generator=g))[0]
+    freqs = torch.linspace(0.01, 0.04, k)
+    phase = torch.rand(n, 1, k, generator=g) * 6.283
+    scale = torch.linspace(1.0, 0.1, d - k)
+
+    def chunk(t0: int) -> tuple[torch.Tensor, torch.Tensor]:
+        steps = torch.arange(t0, t0 + a.steps, dtype=torch.float32)[None, :, None]
+        slow = torch.sin(steps * freqs + phase) * 3
+        fast = torch.randn(n, a.steps, d - k, generator=g) * scale
+        return torch.cat([slow, fast], -1) @ mix.T, slow
+
+    def measure(layer, frames: int) -> tuple[float, list[float]]:
+        times = []
+        for t0 in range(0, frames // n, a.steps):
+            x, slow = chunk(t0)
+            start = time.perf_counter()
+            layer.update(x)
+            times.append(time.perf_counter() - start)
+        fps = n * a.steps / sorted(times[1:])[len(times) // 2]
+        if not layer.is_fitted:  # OnlineSFA timed without solves: one solve at the end
+            layer.solve()
+        x, slow = chunk(frames // n)
+        y = layer(x).reshape(-1, k)
+        r = ts.correlation(y[None], slow.reshape(1, -1, k)).abs().max(0).values
+        return fps, [float(v) for v in r]
+
+    exact = ts.OnlineSFA(k, solve_every=10**12)
+    exact_fps, exact_r = measure(exact, a.frames)
+    print(f"wide stream: D {d}, {k} slow sources, chunks of {n} x {a.steps}")
+    print("\n| layer | update frames/s | ratio to OnlineSFA | |corr| with the sources |")
+    print("|---|---|---|---|")
+    print(f"| OnlineSFA (accumulation; one solve) | {exact_fps:,.0f} | 1.00 | {fmt(exact_r)} |")
+    for p in [int(v) for v in a.whiten_dims.split(",")]:
+        fps, r = measure(ts.IncSFA(k, whiten_dim=p), a.frames)
+        print(f"| IncSFA whiten_dim {p} | {fps:,.0f} | {fps / exact_fps:.1f} | {fmt(r)} |")
 
 
 def rl_part(a: argparse.Namespace) -> None:
