@@ -143,7 +143,7 @@ def online_sfa_stack(
     half_life: float = math.inf,
     window: int | None = None,
     solve_every: int = 10_000,
-    align: str = "match",
+    align: str | None = None,
     kind: str = "exact",
     whiten_dim: int = 64,
 ) -> nn.Sequential:
@@ -151,7 +151,8 @@ def online_sfa_stack(
     then `update`. ``kind="exact"``: `OnlineSFA` layers (``half_life`` or ``window``,
     ``solve_every``, ``align``); ``kind="incsfa"``: `IncSFA` layers (``half_life``,
     ``align``, ``whiten_dim``: an upper bound, clipped to each layer's input width;
-    ``window`` must be None and ``solve_every`` is not used)."""
+    ``window`` must be None and ``solve_every`` is not used). ``align=None``: the layer's
+    default ("match" for OnlineSFA, "procrustes" for IncSFA)."""
     owner = "online_sfa_stack"
     settings = ThesisStack.checked(
         owner,
@@ -166,8 +167,10 @@ def online_sfa_stack(
     )
     half_life = check_half_life(owner, "half_life", half_life)
     solve_every = check_int(owner, "solve_every", solve_every)
-    align = check_choice(owner, "align", align, ALIGNMENTS)
     kind = check_choice(owner, "kind", kind, KINDS)
+    if align is None:
+        align = "procrustes" if kind == "incsfa" else "match"
+    align = check_choice(owner, "align", align, ALIGNMENTS)
     whiten_dim = check_int(owner, "whiten_dim", whiten_dim)
     if kind == "incsfa":
         if window is not None:

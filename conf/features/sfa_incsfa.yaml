@@ -25,4 +25,4 @@ stack:
   half_life: 96000     # frames (null: inf)
   window: null         # not used by IncSFA
   whiten_dim: 64       # principal directions kept per layer (clipped to its input width)
-  align: match         # match | procrustes | sign | none (torch_sfa.IncSFA)
+  align: procrustes    # procrustes | match | sign | none (torch_sfa.IncSFA)

@@ -71,14 +71,26 @@ def _pca_sfa(x: torch.Tensor, p: int, k: int):
     return lambda z: sfa(z @ vecs)
 
 
+def _canonical(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """The canonical correlations of the column spans of a and b."""
+    qa = torch.linalg.qr(a.reshape(-1, a.shape[-1]) - a.reshape(-1, a.shape[-1]).mean(0))[0]
+    qb = torch.linalg.qr(b.reshape(-1, b.shape[-1]) - b.reshape(-1, b.shape[-1]).mean(0))[0]
+    return torch.linalg.svdvals(qa.T @ qb)
+
+
 def test_recovers_slow_sources_from_a_stream():
     x, slow = _mixture()
-    layer = _stream(ts.IncSFA(3, whiten_dim=6), x)  # 128000 frames in chunks of 8 x 50
+    # align="match" keeps SFA's features (slowest first here: source j is output j)
+    layer = _stream(ts.IncSFA(3, whiten_dim=6, align="match"), x)  # 128000 frames, 8 x 50
     y = layer(x)
-    assert bool((_corr(y, slow) > 0.99).all())  # slowest first: source j is output j
+    assert bool((_corr(y, slow) > 0.99).all())
     assert bool((_corr(y, _pca_sfa(x, 6, 3)(x)) > 0.985).all())
     assert bool((_corr(y, ts.SFA(3).fit(x)(x)) > 0.99).all())
     assert bool((layer.delta[:-1] <= layer.delta[1:]).all())
+    # the default, procrustes, keeps rotating its outputs onto the previous ones: the
+    # same slow subspace, not necessarily one source per output
+    rotated = _stream(ts.IncSFA(3, whiten_dim=6), x)
+    assert float(_canonical(rotated(x), slow).min()) > 0.99
 
 
 def test_fit_on_one_tensor_is_pca_then_sfa():
@@ -111,7 +123,8 @@ def test_whitening_converges_to_batch_pca_without_forgetting():
 def test_full_whitening_in_float64_is_batch_sfa():
     """whiten_dim = D: the subspace is everything, so every estimate is exact."""
     x, _ = _mixture(t=2000)
-    layer = _stream(ts.IncSFA(3, whiten_dim=D, matmul_dtype=torch.float64), x.double())
+    layer = ts.IncSFA(3, whiten_dim=D, align="none", matmul_dtype=torch.float64)
+    _stream(layer, x.double())
     ref = ts.SFA(3).fit(x)
     assert bool((_corr(layer(x), ref(x)) > 1 - 1e-9).all())
     assert torch.allclose(layer.delta, ref.delta, rtol=1e-7)
@@ -120,14 +133,18 @@ def test_full_whitening_in_float64_is_batch_sfa():
 def test_forgetting_tracks_a_switch_of_the_mixing():
     x, _ = _mixture(t=4000, speed=4)
     x2, slow2 = _mixture(t=12000, seed=1, mix_seed=8, speed=4)  # 12 half-lives
-    tracking = _stream(ts.IncSFA(3, whiten_dim=6, half_life=8000), x)
-    frozen = _stream(ts.IncSFA(3, whiten_dim=6), x)
+    # a large change: "match" lets new features take the slots; "procrustes" (the
+    # default) recovers the slow subspace but keeps its outputs rotated like the old ones
+    tracking = _stream(ts.IncSFA(3, whiten_dim=6, half_life=8000, align="match"), x)
+    rotated = _stream(ts.IncSFA(3, whiten_dim=6, half_life=8000), x)
+    frozen = _stream(ts.IncSFA(3, whiten_dim=6, align="match"), x)
     before = _best(tracking(x2[:, :2000]), slow2[:, :2000])
-    _stream(tracking, x2)
-    _stream(frozen, x2)
+    for layer in (tracking, rotated, frozen):
+        _stream(layer, x2)
     tail, tail_slow = x2[:, -2000:], slow2[:, -2000:]
     assert float(before.min()) < 0.85  # the old features do not fit the new mixing
     assert bool((_best(tracking(tail), tail_slow) > 0.99).all())
+    assert float(_canonical(rotated(tail), tail_slow).min()) > 0.99
     assert float(_best(frozen(tail), tail_slow).min()) < 0.9  # 1/n averaging lags
 
 

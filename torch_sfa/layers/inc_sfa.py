@@ -67,9 +67,13 @@ class IncSFA(ProjectionLayer):
 
     Feature identity: each solution is aligned with the previous one (``align`` as in
     `OnlineSFA`, measured by the covariance of the new and the previous outputs on the
-    current estimate; default ``"match"``: a signed permutation), so continuous updates
-    keep each output's order and sign and a small change of the data makes a small change
-    of the outputs. The first solution follows SFA's sign rule (largest coefficient > 0).
+    current estimate), so continuous updates keep each output's order and sign and a
+    small change of the data makes a small change of the outputs. The default is
+    ``"procrustes"`` (the orthogonal rotation of the K outputs closest to the previous
+    ones): a solve after every chunk turns near-degenerate slow directions a little each
+    time, and ``"match"`` (a signed permutation) passes those turns on to the layers
+    above, which in a stack makes them drift (docs/results.md). The first solution
+    follows SFA's sign rule (largest coefficient > 0).
 
     Directions whose variance is at most ``solve_tol`` times the largest are not used
     (constant or rank-deficient input); with fewer usable directions than
@@ -93,7 +97,7 @@ class IncSFA(ProjectionLayer):
         out_features: K, the slow features kept.
         whiten_dim: P >= K, the principal directions the whitening keeps (<= D).
         half_life: frames; inf never forgets.
-        align: ``"match"``, ``"procrustes"``, ``"sign"`` or ``"none"`` (see `OnlineSFA`).
+        align: ``"procrustes"``, ``"match"``, ``"sign"`` or ``"none"`` (see `OnlineSFA`).
         clip: zero outputs instead of an error when fewer than K directions are usable,
             and ``whiten_dim`` an upper bound (clipped to D) instead of an error.
         rank_tol: relative variance below which a direction is not used (raised to 1e-6
@@ -114,7 +118,7 @@ class IncSFA(ProjectionLayer):
         *,
         whiten_dim: int | None = None,
         half_life: float = math.inf,
-        align: str = "match",
+        align: str = "procrustes",
         clip: bool = False,
         rank_tol: float = 1e-10,
         matmul_dtype: torch.dtype = torch.float32,
