@@ -19,9 +19,10 @@ component) on a fresh analysis walk of the world the features face.
 4. IncSFA (``--parts incsfa_stationary,incsfa_drift,incsfa_speed``): the same three
    measurements for ``online_sfa_stack(kind="incsfa")`` at each ``--whiten-dims`` value
    (half-life ``--inc-half-life``), its throughput as a ratio against the exact sweep
-   measured in the same run. ``--parts incsfa_wide``: one layer on a synthetic 1024-wide
-   stream whose slow sources carry the most variance (IncSFA's assumption), against
-   OnlineSFA's accumulation.
+   measured in the same run; ``incsfa_layers``: the first two layers fitted alone (SFA
+   and IncSFA), where the features are lost. ``--parts incsfa_wide``: one layer on a
+   synthetic 1024-wide stream whose slow sources carry the most variance (IncSFA's
+   assumption), against OnlineSFA's accumulation.
 5. RL (``--parts rl``): ``train.py`` with the drift at ``--rl-drift-at`` and the online walk,
    once with the frozen thesis stack (``features=sfa``, only measured) and once with
    ``features=sfa_online`` (same seeds), into ``--rl-dir``/{frozen,online} (runs that have a
@@ -49,6 +50,7 @@ from hydra import compose, initialize_config_dir
 import torch_sfa as ts
 from torch_sfa.experiment import build
 from torch_sfa.experiment.sfa_phase import collect_walk_data
+from torch_sfa.layers import PolynomialExpansion
 from torch_sfa.online import online_layers, online_sfa_stack, update
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -145,6 +147,10 @@ def main() -> None:
         return out
 
     dims = [int(v) for v in a.whiten_dims.split(",")]
+
+    def layer_corr(layer, inputs) -> list[float]:
+        return table_corr(layer, dataclasses.replace(fresh, inputs=inputs), names)
+
     train = walk(task, exp.collect.frames, "collect")
     fresh = walk(task, exp.analysis.frames, "analysis")
     corr_names = " / ".join(COMPONENTS)
@@ -232,6 +238,21 @@ def main() -> None:
                 inc = frames / median_time(incsfa(p), "cascade")
                 print(f"| {p} | {inc:,.0f} | {inc / sweep:.2f} |")
 
+    if "incsfa_layers" in parts:  # where the features go: the first two layers alone
+        with torch.no_grad():
+            exact1 = ts.SFA(32).fit(train.inputs, train.starts)
+            quad = torch.nn.Sequential(exact1, PolynomialExpansion(2))
+            h, h_fresh = quad(train.inputs), quad(fresh.inputs)
+            print("\n| layer (batch fits on the collect walk) | corr |\n|---|---|")
+            print(f"| layer 1, SFA | {fmt(table_corr(exact1, fresh, names))} |")
+            l2 = ts.SFA(32).fit(h, train.starts)
+            print(f"| layer 2 on layer 1 (SFA), SFA | {fmt(layer_corr(l2, h_fresh))} |")
+            for p in dims:
+                l1 = ts.IncSFA(32, whiten_dim=min(p, 100)).fit(train.inputs, train.starts)
+                print(f"| layer 1, IncSFA {min(p, 100)} | {fmt(table_corr(l1, fresh, names))} |")
+                l2 = ts.IncSFA(32, whiten_dim=p).fit(h, train.starts)
+                print(f"| layer 2 on layer 1 (SFA), IncSFA {p} | {fmt(layer_corr(l2, h_fresh))} |")
+
     if "incsfa_stationary" in parts:
         more = walk(task, a.frames, "online")
         for p in dims:
@@ -267,8 +288,9 @@ def wide_part(a: argparse.Namespace, d: int = 1024, k: int = 4, n: int = 64) -> 
     """A wide synthetic stream where IncSFA's assumption holds (the slow sources carry the
     most variance): k slow sinusoids and d - k white-noise sources of falling variance,
     rotated by a random orthogonal matrix. One layer, `OnlineSFA` (accumulation only) vs
-    `IncSFA` at each ``--whiten-dims``: update frames/s (1 thread, median chunk of n x
-    ``--steps``) and the |corr| of the outputs with the sources after ``--frames``."""
+    `IncSFA` at each ``--whiten-dims`` (align="match": one layer, its features themselves
+    compared): update frames/s (1 thread, median chunk of n x ``--steps``) and each
+    source's best |corr| with the outputs after ``--frames``."""
     g = torch.Generator().manual_seed(a.seed)
     mix = torch.linalg.qr(torch.randn(d, d, generator=g))[0]
     freqs = torch.linspace(0.01, 0.04, k)
@@ -303,7 +325,7 @@ def wide_part(a: argparse.Namespace, d: int = 1024, k: int = 4, n: int = 64) -> 
     print("|---|---|---|---|")
     print(f"| OnlineSFA (accumulation; one solve) | {exact_fps:,.0f} | 1.00 | {fmt(exact_r)} |")
     for p in [int(v) for v in a.whiten_dims.split(",")]:
-        fps, r = measure(ts.IncSFA(k, whiten_dim=p), a.frames)
+        fps, r = measure(ts.IncSFA(k, whiten_dim=p, align="match"), a.frames)
         print(f"| IncSFA whiten_dim {p} | {fps:,.0f} | {fps / exact_fps:.1f} | {fmt(r)} |")
 
 
