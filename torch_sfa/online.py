@@ -119,6 +119,8 @@ def update(
                     m.eval()
                 elif isinstance(m, IncSFA):
                     m.update(x, starts)
+                    if not m.is_fitted:
+                        break  # no time difference yet: the layers above wait
                     m.eval()
                 elif is_fittable(m) and not getattr(m, "is_fitted", True):
                     raise ValueError(

@@ -288,7 +288,10 @@ def test_bad_input_errors():
         ts.IncSFA(3, whiten_dim=30).update(torch.randn(2, 50, D))
     assert err.value.name == "whiten_dim"
     with pytest.raises(ValueError, match="IncSFA.*no time differences"):
-        ts.IncSFA(3, whiten_dim=6).update(torch.randn(20, 1, D))
+        ts.IncSFA(3, whiten_dim=6).fit(torch.randn(20, 1, D))
+    waiting = ts.IncSFA(3, whiten_dim=6).update(torch.randn(20, 1, D))  # no difference yet
+    assert not waiting.is_fitted and waiting.solves == 0
+    assert waiting.update(torch.randn(20, 1, D)).is_fitted  # across the chunk boundary
     with pytest.raises(ValueError, match="IncSFA.*episode_starts"):
         layer.update(torch.randn(2, 50, D), torch.zeros(2, 49, dtype=torch.bool))
     layer.update(torch.randn(2, 50, D))

@@ -88,6 +88,8 @@ class IncSFA(ProjectionLayer):
     millions of frames add increments below float32's resolution, and the whitening
     divides by the smallest variances.
 
+    ``solves`` counts the solutions: 1 for a fit, 1 per ``update`` chunk.
+
     Buffers: ``mean`` (D,), ``projection`` (D, K), ``delta`` (K,) (forward is ``(x - mean)
     @ projection``, differentiable in x); the estimates (``U``, ``lam``, ``G``, weights,
     last frames) are the module's extra state, so a ``state_dict`` round trip
@@ -181,7 +183,9 @@ class IncSFA(ProjectionLayer):
     # -- online updates ----------------------------------------------------------------
     def update(self, chunk: Tensor, episode_starts: Tensor | None = None) -> IncSFA:
         """Learn from a chunk (..., T, D) that continues the previous one in time, with
-        forgetting, then solve (aligned with the previous solution). Works before any fit."""
+        forgetting, then solve (aligned with the previous solution) and count it in
+        ``solves``. Works before any fit; forward is available after the first solve (the
+        first chunk with a time difference)."""
         name = type(self).__name__
         x = check_data(name, chunk, min_time=1)
         starts = check_starts(name, episode_starts, x)
@@ -196,9 +200,11 @@ class IncSFA(ProjectionLayer):
             if self._tail is not None and self._tail.shape != x3.shape[::2]:
                 self._tail = None  # other sequences: no difference across the boundary
             self._learn(x3, s3, forget=True)
-            self._solve_small()
+            solved = self._est["nd"] > 0  # else (no differences yet) forward waits
+            if solved:
+                self._solve_small()
         self._stats = None  # an unfinished partial_fit is abandoned
-        self.solves += 1
+        self.solves += int(solved)
         return self
 
     # -- the two stages ------------------------------------------------------------------
