@@ -209,6 +209,16 @@ def test_small_changes_of_the_data_make_small_changes_of_the_outputs():
         assert bool((r > 0.99).all())
 
 
+def test_module_casts_keep_the_float64_estimates():
+    x, _ = _mixture(n=2, t=600)
+    layer = ts.IncSFA(3, whiten_dim=6).fit(x[:, :300].float())
+    layer.to("cpu").float()
+    assert layer.projection.dtype == torch.float32
+    assert all(v.dtype == torch.float64 for v in layer._est.values() if torch.is_tensor(v))
+    layer.update(x[:, 300:].float())
+    assert layer.projection.dtype == torch.float64 and layer(x.float()).dtype == torch.float32
+
+
 def test_forward_is_differentiable_and_keeps_leading_dims():
     x, _ = _mixture(n=2, t=600)
     layer = ts.IncSFA(3, whiten_dim=6).fit(x.float())

@@ -329,7 +329,9 @@ class IncSFA(ProjectionLayer):
         proj[:, :m] = u[:, idx] @ (vecs[:, :m] * scale[:, None])
         delta = torch.full((k,), math.inf, dtype=torch.float64, device=u.device)
         delta[:m] = vals[:m].clamp_min(0)
-        previous = (self.projection, self.delta) if self.is_fitted else None
+        previous = None
+        if self.is_fitted:  # float64 even after a cast of the module
+            previous = (self.projection.to(torch.float64), self.delta.to(torch.float64))
         self.mean = est["mean"].clone()
         self.projection, self.delta = fix_signs(proj), delta
         if previous is not None and previous[0].shape == proj.shape:
@@ -373,6 +375,20 @@ class IncSFA(ProjectionLayer):
         est = self._est
         pu = est["U"].T @ proj
         return ((est["G"] @ pu) * pu).sum(0).clamp_min(0)
+
+    def _apply(self, fn: Any, recurse: bool = True) -> IncSFA:
+        """``module.to(device)`` and friends: move the estimates with the buffers, keeping
+        their float64 (a dtype cast applies to the fitted buffers only, and the next solve
+        writes them in float64 again)."""
+        out = super()._apply(fn, recurse)
+        device = self.mean.device
+        if self._est is not None:
+            self._est = {
+                k: v.to(device) if isinstance(v, Tensor) else v for k, v in self._est.items()
+            }
+        if self._tail is not None:
+            self._tail = self._tail.to(device)
+        return out
 
     # -- state: the estimates travel as extra state -------------------------------------
     def get_extra_state(self) -> dict[str, Any]:
