@@ -130,6 +130,18 @@ def test_full_whitening_in_float64_is_batch_sfa():
     assert torch.allclose(layer.delta, ref.delta, rtol=1e-7)
 
 
+def test_fit_on_a_list_of_chunks_never_crosses_them():
+    """torch_sfa.fit on a chunk list: no differences across chunks (as SFA); at full width
+    in float64 the result is SFA's on the same list."""
+    x, _ = _mixture(n=4, t=600)
+    chunks = [x[:, :250], x[:, 250:400], x[:, 400:]]
+    layer = ts.IncSFA(3, whiten_dim=D, align="none", matmul_dtype=torch.float64)
+    ts.fit(nn.Sequential(layer), chunks)
+    ref = ts.SFA(3).fit(chunks)
+    assert layer._est["nd"] == 4 * (600 - 3)
+    assert bool((_corr(layer(x), ref(x)) > 1 - 1e-9).all())
+
+
 def test_forgetting_tracks_a_switch_of_the_mixing():
     x, _ = _mixture(t=4000, speed=4)
     x2, slow2 = _mixture(t=12000, seed=1, mix_seed=8, speed=4)  # 12 half-lives
