@@ -24,5 +24,6 @@ stack:
   noise_relative: null
   half_life: 96000     # frames (null: inf)
   window: null         # not used by IncSFA
-  whiten_dim: 64       # principal directions kept per layer (clipped to its input width)
+  whiten_dim: 256      # principal directions kept per layer (clipped to its input width);
+                       # on Pong 10x10, 64 or 128 lose the ball and the paddle (docs/results.md)
   align: procrustes    # procrustes | match | sign | none (torch_sfa.IncSFA)
