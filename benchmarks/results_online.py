@@ -16,7 +16,14 @@ component) on a fresh analysis walk of the world the features face.
    sampling spread an online stack's fluctuations compare with.
 3. Throughput: ``update`` frames/s on one thread without solves, per schedule, and the
    seconds of one solve per layer.
-4. RL (``--parts rl``): ``train.py`` with the drift at ``--rl-drift-at`` and the online walk,
+4. IncSFA (``--parts incsfa_stationary,incsfa_drift,incsfa_speed``): the same three
+   measurements for ``online_sfa_stack(kind="incsfa")`` at each ``--whiten-dims`` value
+   (half-life ``--inc-half-life``), its throughput as a ratio against the exact sweep
+   measured in the same run; ``incsfa_layers``: the first two layers fitted alone (SFA
+   and IncSFA), where the features are lost. ``--parts incsfa_wide``: one layer on a
+   synthetic 1024-wide stream whose slow sources carry the most variance (IncSFA's
+   assumption), against OnlineSFA's accumulation.
+5. RL (``--parts rl``): ``train.py`` with the drift at ``--rl-drift-at`` and the online walk,
    once with the frozen thesis stack (``features=sfa``, only measured) and once with
    ``features=sfa_online`` (same seeds), into ``--rl-dir``/{frozen,online} (runs that have a
    metrics.json are read, not rerun); prints the reward and the correlations per block of
@@ -24,6 +31,7 @@ component) on a fresh analysis walk of the world the features face.
 
     python benchmarks/results_online.py --image-size 10 --drift camera_x=1
     python benchmarks/results_online.py --parts rl --rl-dir outputs/runs/online_drift
+    python benchmarks/results_online.py --parts incsfa_stationary,incsfa_drift,incsfa_speed
 """
 
 from __future__ import annotations
@@ -42,6 +50,7 @@ from hydra import compose, initialize_config_dir
 import torch_sfa as ts
 from torch_sfa.experiment import build
 from torch_sfa.experiment.sfa_phase import collect_walk_data
+from torch_sfa.layers import PolynomialExpansion
 from torch_sfa.online import online_layers, online_sfa_stack, update
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -83,6 +92,8 @@ def main() -> None:
     ap.add_argument("--schedule", default="sweep", choices=("sweep", "cascade"))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--parts", default="stationary,drift,speed")
+    ap.add_argument("--whiten-dims", default="32,64", help="IncSFA parts: whiten_dim values")
+    ap.add_argument("--inc-half-life", type=float, default=96000, help="IncSFA parts: frames")
     ap.add_argument("--rl-dir", default="outputs/runs/online_drift")
     ap.add_argument("--rl-episodes", type=int, default=1000)
     ap.add_argument("--rl-drift-at", type=int, default=300)
@@ -93,6 +104,9 @@ def main() -> None:
         rl_part(a)
         return
     torch.set_num_threads(1)
+    if parts == {"incsfa_wide"}:
+        wide_part(a)
+        return
 
     overrides = ["task=pong", f"task.image_size={a.image_size}", f"seed={a.seed}"]
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
@@ -116,6 +130,12 @@ def main() -> None:
         )
         return ts.fit(stack, train.inputs, episode_starts=train.starts)
 
+    def incsfa(whiten_dim: int) -> torch.nn.Sequential:
+        stack = online_sfa_stack(
+            seed=a.seed, kind="incsfa", whiten_dim=whiten_dim, half_life=a.inc_half_life
+        )
+        return ts.fit(stack, train.inputs, episode_starts=train.starts)
+
     def stream(stack, data, measure) -> list[tuple[int, list[float]]]:
         out, done = [], 0
         for t0 in range(0, data.inputs.shape[1], a.steps):
@@ -125,6 +145,11 @@ def main() -> None:
             if done % a.every < envs * a.steps:
                 out.append((done, measure(stack)))
         return out
+
+    dims = [int(v) for v in a.whiten_dims.split(",")]
+
+    def layer_corr(layer, inputs) -> list[float]:
+        return table_corr(layer, dataclasses.replace(fresh, inputs=inputs), names)
 
     train = walk(task, exp.collect.frames, "collect")
     fresh = walk(task, exp.analysis.frames, "analysis")
@@ -168,7 +193,8 @@ def main() -> None:
             print(f"| {n} | {fmt(c)} | {'yes' if ok else 'no'} |")
         print(f"recovered after: {recovered if recovered is not None else 'not within'} frames")
 
-    if "speed" in parts:
+    speed_parts = {"speed", "incsfa_speed"} & parts
+    if speed_parts:
         more = walk(task, envs * 500, "speed")
         steps = range(0, more.inputs.shape[1], a.steps)
         chunks = [(more.inputs[:, t : t + a.steps], more.starts[:, t : t + a.steps]) for t in steps]
@@ -205,6 +231,102 @@ def main() -> None:
             m.solve()
             solves.append(time.perf_counter() - t0)
         print(f"\nsolve seconds per layer (bottom-up): {', '.join(f'{t:.3f}' for t in solves)}")
+        if "incsfa_speed" in parts:
+            print("\n| IncSFA, whiten_dim | update frames/s (1 thread, median chunk) | "
+                  "ratio to the exact sweep |\n|---|---|---|")  # fmt: skip
+            for p in dims:
+                inc = frames / median_time(incsfa(p), "cascade")
+                print(f"| {p} | {inc:,.0f} | {inc / sweep:.2f} |")
+
+    if "incsfa_layers" in parts:  # where the features go: the first two layers alone
+        with torch.no_grad():
+            exact1 = ts.SFA(32).fit(train.inputs, train.starts)
+            quad = torch.nn.Sequential(exact1, PolynomialExpansion(2))
+            h, h_fresh = quad(train.inputs), quad(fresh.inputs)
+            print("\n| layer (batch fits on the collect walk) | corr |\n|---|---|")
+            print(f"| layer 1, SFA | {fmt(table_corr(exact1, fresh, names))} |")
+            l2 = ts.SFA(32).fit(h, train.starts)
+            print(f"| layer 2 on layer 1 (SFA), SFA | {fmt(layer_corr(l2, h_fresh))} |")
+            for p in dims:
+                l1 = ts.IncSFA(32, whiten_dim=min(p, 100)).fit(train.inputs, train.starts)
+                print(f"| layer 1, IncSFA {min(p, 100)} | {fmt(table_corr(l1, fresh, names))} |")
+                l2 = ts.IncSFA(32, whiten_dim=p).fit(h, train.starts)
+                print(f"| layer 2 on layer 1 (SFA), IncSFA {p} | {fmt(layer_corr(l2, h_fresh))} |")
+
+    if "incsfa_stationary" in parts:
+        more = walk(task, a.frames, "online")
+        for p in dims:
+            stack = incsfa(p)
+            fitted = table_corr(stack, fresh, names)
+            curve = stream(stack, more, lambda s: table_corr(s, fresh, names))
+            print(f"\nIncSFA whiten_dim {p}, half_life {a.inc_half_life:g}, fitted then updated")
+            print("\n| frames of updates | IncSFA | largest |diff| to batch |\n|---|---|---|")
+            gap = max(abs(x - y) for x, y in zip(fitted, before, strict=True))
+            print(f"| 0 (the fit) | {fmt(fitted)} | {gap:.3f} |")
+            for n, c in curve:
+                gap = max(abs(x - y) for x, y in zip(c, before, strict=True))
+                print(f"| {n} | {fmt(c)} | {gap:.3f} |")
+
+    if "incsfa_drift" in parts:
+        fresh_after = walk(drifted, exp.analysis.frames, "analysis-drift")
+        print(f"\ndrift {' '.join(a.drift)}: frozen batch stack "
+              f"{fmt(table_corr(batch, fresh_after, names))}")  # fmt: skip
+        after = walk(drifted, a.frames, "online-drift")
+        for p in dims:
+            curve = stream(incsfa(p), after, lambda s: table_corr(s, fresh_after, names))
+            print(f"\nIncSFA whiten_dim {p}, half_life {a.inc_half_life:g}")
+            print("\n| frames after the drift | IncSFA | >= 0.9 of pre-drift |\n|---|---|---|")
+            recovered = None
+            for n, c in curve:
+                ok = all(x >= 0.9 * y for x, y in zip(c, before, strict=True))
+                recovered = n if ok and recovered is None else recovered
+                print(f"| {n} | {fmt(c)} | {'yes' if ok else 'no'} |")
+            print(f"recovered after: {recovered if recovered is not None else 'not within'} frames")
+
+
+def wide_part(a: argparse.Namespace, d: int = 1024, k: int = 4, n: int = 64) -> None:
+    """A wide synthetic stream where IncSFA's assumption holds (the slow sources carry the
+    most variance): k slow sinusoids and d - k white-noise sources of falling variance,
+    rotated by a random orthogonal matrix. One layer, `OnlineSFA` (accumulation only) vs
+    `IncSFA` at each ``--whiten-dims`` (align="match": one layer, its features themselves
+    compared): update frames/s (1 thread, median chunk of n x ``--steps``) and each
+    source's best |corr| with the outputs after ``--frames``."""
+    g = torch.Generator().manual_seed(a.seed)
+    mix = torch.linalg.qr(torch.randn(d, d, generator=g))[0]
+    freqs = torch.linspace(0.01, 0.04, k)
+    phase = torch.rand(n, 1, k, generator=g) * 6.283
+    scale = torch.linspace(1.0, 0.1, d - k)
+
+    def chunk(t0: int) -> tuple[torch.Tensor, torch.Tensor]:
+        steps = torch.arange(t0, t0 + a.steps, dtype=torch.float32)[None, :, None]
+        slow = torch.sin(steps * freqs + phase) * 3
+        fast = torch.randn(n, a.steps, d - k, generator=g) * scale
+        return torch.cat([slow, fast], -1) @ mix.T, slow
+
+    def measure(layer, frames: int) -> tuple[float, list[float]]:
+        times = []
+        for t0 in range(0, frames // n, a.steps):
+            x, slow = chunk(t0)
+            start = time.perf_counter()
+            layer.update(x)
+            times.append(time.perf_counter() - start)
+        fps = n * a.steps / sorted(times[1:])[len(times) // 2]
+        if not layer.is_fitted:  # OnlineSFA timed without solves: one solve at the end
+            layer.solve()
+        x, slow = chunk(frames // n)
+        y = layer(x).reshape(-1, k)
+        r = ts.correlation(y[None], slow.reshape(1, -1, k)).abs().max(0).values
+        return fps, [float(v) for v in r]
+
+    exact = ts.OnlineSFA(k, solve_every=10**12)
+    exact_fps, exact_r = measure(exact, a.frames)
+    print(f"wide stream: D {d}, {k} slow sources, chunks of {n} x {a.steps}")
+    print("\n| layer | update frames/s | ratio to OnlineSFA | |corr| with the sources |")
+    print("|---|---|---|---|")
+    print(f"| OnlineSFA (accumulation; one solve) | {exact_fps:,.0f} | 1.00 | {fmt(exact_r)} |")
+    for p in [int(v) for v in a.whiten_dims.split(",")]:
+        fps, r = measure(ts.IncSFA(k, whiten_dim=p, align="match"), a.frames)
+        print(f"| IncSFA whiten_dim {p} | {fps:,.0f} | {fps / exact_fps:.1f} | {fmt(r)} |")
 
 
 def rl_part(a: argparse.Namespace) -> None:
