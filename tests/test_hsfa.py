@@ -157,3 +157,15 @@ def test_eval_blocks_of_frames_give_one_pass(monkeypatch):
         whole = stack(data.frames)
         monkeypatch.setattr(stack, "block_values", 37 * 400)  # blocks of 37 frames
         torch.testing.assert_close(stack(data.frames), whole, rtol=0, atol=1e-5)
+
+
+def test_hsfa_large_preset_sets_the_walk_and_takes_the_size():
+    from results.pipeline import experiment
+
+    from torch_sfa.experiment.sfa_phase import make_stack
+
+    exp = experiment("experiment=hsfa_large")
+    assert exp.features.name == "hsfa" and exp.task.walk.aimed["aim_prob"] == 0.3
+    assert make_stack(exp)[1].in_grid == (100, 100, 1)
+    exp = experiment("experiment=hsfa_large", "task.image_size=200")
+    assert make_stack(exp)[1].in_grid == (200, 200, 1)
