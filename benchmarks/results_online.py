@@ -91,6 +91,10 @@ def main() -> None:
     ap.add_argument("--drift", nargs="*", default=["camera_x=1"], help="PongParams fields")
     ap.add_argument("--schedule", default="sweep", choices=("sweep", "cascade"))
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=1, help="torch threads (speed parts)")
+    ap.add_argument(
+        "--matmul-dtype", default=None, choices=("float32", "float64"), help="exact stacks"
+    )
     ap.add_argument("--parts", default="stationary,drift,speed")
     ap.add_argument("--whiten-dims", default="32,64", help="IncSFA parts: whiten_dim values")
     ap.add_argument("--inc-half-life", type=float, default=96000, help="IncSFA parts: frames")
@@ -103,7 +107,7 @@ def main() -> None:
     if parts == {"rl"}:
         rl_part(a)
         return
-    torch.set_num_threads(1)
+    torch.set_num_threads(a.threads)
     if parts == {"incsfa_wide"}:
         wide_part(a)
         return
@@ -127,6 +131,7 @@ def main() -> None:
             half_life=a.half_life,
             window=a.window or None,
             solve_every=a.solve_every,
+            **({} if a.matmul_dtype is None else {"matmul_dtype": a.matmul_dtype}),
         )
         return ts.fit(stack, train.inputs, episode_starts=train.starts)
 
@@ -220,7 +225,8 @@ def main() -> None:
                 m.solves = 1 if i == k else 2
             turns.append(median_time(stack, "sweep"))
         sweep = len(turns) / sum(1 / (frames / t) for t in turns)
-        print("\n| schedule | update frames/s (1 thread, median chunk) |\n|---|---|")
+        head = f"update frames/s ({a.threads} thread(s), median chunk)"
+        print(f"\n| schedule | {head} |\n|---|---|")
         print(f"| cascade (every layer, every chunk) | {frames / cascade:,.0f} |")
         for k, t in enumerate(turns):
             print(f"| sweep, layer {k + 1}'s turn | {frames / t:,.0f} |")
@@ -232,8 +238,7 @@ def main() -> None:
             solves.append(time.perf_counter() - t0)
         print(f"\nsolve seconds per layer (bottom-up): {', '.join(f'{t:.3f}' for t in solves)}")
         if "incsfa_speed" in parts:
-            print("\n| IncSFA, whiten_dim | update frames/s (1 thread, median chunk) | "
-                  "ratio to the exact sweep |\n|---|---|---|")  # fmt: skip
+            print(f"\n| IncSFA, whiten_dim | {head} | ratio to the exact sweep |\n|---|---|---|")
             for p in dims:
                 inc = frames / median_time(incsfa(p), "cascade")
                 print(f"| {p} | {inc:,.0f} | {inc / sweep:.2f} |")
