@@ -89,7 +89,7 @@ def main() -> None:
     ap.add_argument("--every", type=int, default=32000, help="frames between measurements")
     ap.add_argument("--steps", type=int, default=50, help="time steps per update chunk")
     ap.add_argument("--drift", nargs="*", default=["camera_x=1"], help="PongParams fields")
-    ap.add_argument("--schedule", default="sweep", choices=("sweep", "cascade"))
+    ap.add_argument("--schedule", default="sweep", choices=("sweep", "swap", "cascade"))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1, help="torch threads (speed parts)")
     ap.add_argument(

@@ -57,8 +57,9 @@ rl:
 online:
   frames: 0                # walk frames per generation; 0 = off
   envs: 64                 # environments of that walk
-  schedule: sweep          # sweep: the OnlineSFA layers take turns bottom-up, one solve_every
-                           # block each (consistent; docs/results.md) | cascade: all at once
+  schedule: swap           # swap: the OnlineSFA layers take turns bottom-up, one solve_every
+                           # block each, and the new stack is served whole after the top's
+                           # turn | sweep: each turn served at once | cascade: all at once
 
 logging:
   frames: 16               # environment frames written to TensorBoard as images

@@ -10,6 +10,13 @@ as the lower layers produced it when each frame came in.
   ``window=solve_every`` a layer's statistics then come from exactly one lower solution,
   the current one, and each solve is batch SFA on the last block (a streamed layer-wise
   refit). A change of the world reaches the top after one sweep (layers x block frames).
+  Between two turns the layers above a refitted layer are stale (fitted on the old
+  outputs below): the served stack is briefly half refitted.
+- ``schedule="swap"``: the sweep, double-buffered. A turn's solution is held back
+  (`OnlineSFA.hold`); the layers above learn on the held solutions below, and when the
+  top layer has solved, every layer serves its new solution at once (`OnlineSFA.commit`).
+  The served stack is then always one whole layer-wise refit, never half of one; a change
+  of the world is served after one or two sweeps.
 - ``schedule="cascade"``: every layer learns from every chunk, so the statistics of layer
   i mix the outputs of several past solutions of the layers below. Alignment (a new
   solution matched to the previous one) and forgetting bound the mix; with a long memory
@@ -62,7 +69,7 @@ def online_layers(module: nn.Module) -> list[OnlineSFA | IncSFA]:
 
 
 #: how `update` shares a chunk among the OnlineSFA layers of a stack
-SCHEDULES = ("cascade", "sweep")
+SCHEDULES = ("cascade", "sweep", "swap")
 
 
 def update(
@@ -86,6 +93,8 @@ def update(
     the layers below it are frozen while it accumulates, so with ``window=solve_every``
     every solve is batch SFA on the last block exactly as the current lower layers
     produce it (a streamed refit, layer by layer), and a frame costs one layer's products.
+    ``"swap"``: the sweep with held solutions, all served together when the top layer has
+    solved (module docstring). Leaving ``"swap"`` serves any held solution at once.
 
     Returns the module in eval mode. Raises TypeError for a module with neither
     `OnlineSFA` nor `IncSFA` layers.
@@ -99,10 +108,16 @@ def update(
     if schedule not in SCHEDULES:
         raise ValueError(f"update: schedule must be one of {SCHEDULES}, got {schedule!r}")
     exact = [m for m in layers if isinstance(m, OnlineSFA)]
+    swap = schedule == "swap"
+    for m in exact:
+        m.hold = swap
+        if not swap:
+            m.commit()
     active = None
-    if schedule == "sweep" and exact:
+    if schedule in ("sweep", "swap") and exact:
         solves = [m.solves for m in exact]
         active = exact[solves.index(min(solves))]
+    top_solves = exact[-1].solves if exact else 0
     starts = check_starts("update", episode_starts, chunk)
     module.train()
     for m in layers:
@@ -128,7 +143,14 @@ def update(
                         f"update: {type(m).__name__} is not fitted and cannot learn online; "
                         "fit the stack first (torch_sfa.fit) or use OnlineSFA or IncSFA"
                     )
-                x, starts = _apply(m, x, starts)
+                if swap and isinstance(m, OnlineSFA):
+                    with m.pending_solution():  # the layers above learn the next stack
+                        x, starts = _apply(m, x, starts)
+                else:
+                    x, starts = _apply(m, x, starts)
+        if swap and active is exact[-1] and exact[-1].solves > top_solves:
+            for m in exact:  # the top has solved: serve the whole refit at once
+                m.commit()
     finally:
         module.eval()
     return module

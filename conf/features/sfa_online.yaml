@@ -2,8 +2,9 @@
 # features=sfa in the SFA phase, then learning online in the RL phase from `online.frames`
 # walk frames per generation (set online.frames > 0).  Each OnlineSFA keeps exactly the
 # last `window` frames (or forgets with a `half_life`, not both) and re-solves every
-# `solve_every` frames; with online.schedule=sweep and window = solve_every each solve is
-# batch SFA on the last block (the collect.frames of the batch fit), one layer at a time.
+# `solve_every` frames; with online.schedule=swap (or sweep) and window = solve_every each
+# solve is batch SFA on the last block (the collect.frames of the batch fit), one layer at
+# a time; swap serves the refitted stack whole once the top layer has solved.
 # Results: docs/results.md, "Online SFA".
 defaults:
   - features_schema

@@ -39,17 +39,19 @@ def test_drift_changes_the_world_from_its_episode_on(tiny):
     assert seen == [0, 1, 1]  # generation 0 plays episodes 1-3, the drift starts at 3 done
 
 
-def test_online_run_learns_logs_and_resumes_exactly(tiny, tmp_path):
-    full = run(tiny(*ONLINE, name="full"))
+@pytest.mark.parametrize("schedule", ["sweep", "swap"])
+def test_online_run_learns_logs_and_resumes_exactly(tiny, tmp_path, schedule):
+    online = (*ONLINE, f"online.schedule={schedule}")
+    full = run(tiny(*online, name="full"))
     corr = full["online_corr"]
     assert set(corr) == {"ball_x", "ball_y", "dir_x", "dir_y", "paddle_y"}
     assert all(len(v) == 3 and all(0 <= x <= 1 for x in v) for v in corr.values())
     events = EventAccumulator(str(tmp_path / "full")).Reload()
     steps = [e.step for e in events.Scalars("online/corr/ball_y")]
     assert steps == [0, 3, 6]
-    stopped = run(tiny(*ONLINE, "rl.stop_after_episodes=3", name="part"))
+    stopped = run(tiny(*online, "rl.stop_after_episodes=3", name="part"))
     assert stopped["interrupted"]
-    resumed = run(tiny(*ONLINE, "resume=true", name="part"))
+    resumed = run(tiny(*online, "resume=true", name="part"))
     assert resumed["online_corr"] == corr
     assert resumed["reward_curve"] == full["reward_curve"]
     saved = torch.load(tmp_path / "full" / "checkpoint.pt", weights_only=True)

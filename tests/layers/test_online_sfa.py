@@ -3,6 +3,7 @@ the exponentially weighted moments; alignment, state, errors."""
 
 from __future__ import annotations
 
+import copy
 import io
 import math
 
@@ -352,3 +353,45 @@ def test_match_keeps_pure_sfa_features_in_their_previous_slots():
     old_std = (before.T @ cov @ before).diagonal().sqrt()
     same = (matched.projection.T @ cov @ before).diagonal() / old_std
     assert bool((same > 0.9).all()), same
+
+
+def _two_layer_online(**kw):
+    exact = {"noise_std": 0.0, "input_noise_std": 0.0, "matmul_dtype": "float64"}
+    return online_sfa_stack(layers=2, out_features=4, window=2000, solve_every=2000, **exact, **kw)
+
+
+def test_swap_serves_the_old_stack_until_the_top_solves_then_the_sweeps_result():
+    x = _stationary(n=8, t=1500, d=10).float()
+    blocks = [x[:, a : a + 250] for a in range(500, 1500, 250)]  # 2000 frames each
+    swept = ts.fit(_two_layer_online(), x[:, :500])
+    swapped = copy.deepcopy(swept)
+    before = swapped(x).clone()
+    for b in blocks[:2]:  # one whole sweep: layer 1's turn, then layer 2's
+        update(swept, b, schedule="sweep")
+        update(swapped, b, schedule="swap")
+        if b is blocks[0]:  # layer 1 has a held solution; the served stack is unchanged
+            first = online_layers(swapped)[0]
+            assert first.has_pending and torch.equal(swapped(x), before)
+            assert not torch.equal(swept(x), before)
+    assert not any(m.has_pending for m in online_layers(swapped))  # served together
+    torch.testing.assert_close(swapped(x), swept(x), rtol=0, atol=1e-6)
+
+
+def test_swap_state_round_trip_mid_sweep_and_leaving_swap_serves_what_is_held():
+    x = _stationary(n=8, t=1500, d=10).float()
+    stack = ts.fit(_two_layer_online(), x[:, :500])
+    update(stack, x[:, 500:750], schedule="swap")  # layer 1 now holds a solution
+    buf = io.BytesIO()
+    torch.save(stack.state_dict(), buf)
+    state = torch.load(io.BytesIO(buf.getvalue()), weights_only=True)
+    resumed = _two_layer_online()
+    resumed.load_state_dict(state)
+    assert online_layers(resumed)[0].has_pending
+    for s in (stack, resumed):
+        update(s, x[:, 750:1000], schedule="swap")
+    torch.testing.assert_close(resumed(x), stack(x), rtol=0, atol=0)
+    update(stack, x[:, 1000:1250], schedule="swap")  # layer 1 holds again
+    held = online_layers(stack)[0]
+    assert held.has_pending
+    update(stack, x[:, 1250:1500], schedule="sweep")  # leaving swap serves it at once
+    assert not held.has_pending

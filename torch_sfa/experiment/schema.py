@@ -308,7 +308,7 @@ class OnlineConfig:
 
     frames: int = 0
     envs: int = 64
-    schedule: str = "sweep"
+    schedule: str = "swap"
 
     def __post_init__(self) -> None:
         from torch_sfa.online import SCHEDULES

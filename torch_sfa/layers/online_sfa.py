@@ -3,7 +3,9 @@ whose solutions stay aligned with the previous ones, so a policy on top keeps it
 
 from __future__ import annotations
 
+import contextlib
 import math
+from collections.abc import Iterator
 from typing import Any
 
 import torch
@@ -18,6 +20,8 @@ from .sfa import _BLOCK_ELEMENTS, SFA, SFAStats, require_differences
 
 #: how a new solution is matched to the previous one (see `OnlineSFA`)
 ALIGNMENTS = ("match", "procrustes", "sign", "none")
+#: the buffers a solve sets: what a held solution (``hold``) keeps until `commit`
+_SOLUTION = ("mean", "projection", "delta", "rank_deficit")
 
 
 class OnlineSFA(SFA):
@@ -59,6 +63,12 @@ class OnlineSFA(SFA):
     uses SFA's sign rule. After "match" and "procrustes" ``delta`` follows the outputs'
     order, so it is not sorted.
 
+    Held solutions: with ``hold`` True (set by `torch_sfa.online.update` under the "swap"
+    schedule) a solve keeps serving the old solution and holds the new one, aligned to the
+    served one, until `commit`; `pending_solution` serves the held one inside a block, so
+    layers above can learn on the stack that will be served. The held buffers are part of
+    the extra state.
+
     Memory: two (D, D) float64 matrices (per kept block in window mode), and per update
     one ``matmul_dtype`` copy of a time block of the chunk (about 8M elements, as in
     `SFA`). Cost per frame: two halves of (D, D) products; a solve is SFA's solve (an
@@ -93,6 +103,9 @@ class OnlineSFA(SFA):
         self._since_solve = 0  # frames added since the last solve
         self._recent: Tensor | None = None  # (2, D) min and max of each column since then
         self.solves = 0  # solves since construction or reset (fit counts one)
+        #: hold new solutions as pending instead of serving them (`online.update`'s "swap")
+        self.hold = False
+        self._pending: dict[str, Tensor] | None = None  # a held solution's buffers
 
     @property
     def memory(self) -> float:
@@ -112,7 +125,7 @@ class OnlineSFA(SFA):
     def reset(self) -> OnlineSFA:
         super().reset()
         self._tail, self._since_solve, self.solves, self._recent = None, 0, 0, None
-        self._blocks = []
+        self._blocks, self._pending = [], None
         return self
 
     # -- batch fit: SFA's, keeping the statistics for update ---------------------------
@@ -170,6 +183,7 @@ class OnlineSFA(SFA):
             raise ValueError(f"{name}: nothing to solve: no data was given to update or fit")
         with fitting_mode():
             previous = (self.mean, self.projection, self.delta) if self.is_fitted else None
+            served = {k: getattr(self, k) for k in _SOLUTION} if previous is not None else None
             if self.window is not None:
                 if self._stats is not None:  # the current block is finished
                     self._blocks.append(self._stats)
@@ -180,9 +194,43 @@ class OnlineSFA(SFA):
             self._solve()
             if previous is not None:
                 self._align_to(*previous)
+            if self.hold and served is not None:  # keep serving the old one until commit
+                self._pending = {k: getattr(self, k) for k in _SOLUTION}
+                for k, v in served.items():
+                    setattr(self, k, v)
         self._since_solve, self._recent = 0, None
         self.solves += 1
         return self
+
+    @property
+    def has_pending(self) -> bool:
+        """Whether a solution is held back (``hold``) until `commit`."""
+        return self._pending is not None
+
+    def commit(self) -> bool:
+        """Serve the held solution (if any) from now on; True when there was one."""
+        if self._pending is None:
+            return False
+        for k, v in self._pending.items():
+            setattr(self, k, v)
+        self._pending = None
+        return True
+
+    @contextlib.contextmanager
+    def pending_solution(self) -> Iterator[OnlineSFA]:
+        """Within the block, forward uses the held solution (the served one if none):
+        how the layers above a held layer learn on the stack that will be served."""
+        if self._pending is None:
+            yield self
+            return
+        served = {k: getattr(self, k) for k in _SOLUTION}
+        for k, v in self._pending.items():
+            setattr(self, k, v)
+        try:
+            yield self
+        finally:
+            for k, v in served.items():
+                setattr(self, k, v)
 
     def _add_block(self, x: Tensor, starts: Tensor | None) -> None:
         """Forget by the block's age, then add its frames (weights by age within it) and
@@ -323,6 +371,8 @@ class OnlineSFA(SFA):
             state["tail"] = self._tail
         if self._recent is not None:
             state["recent"] = self._recent
+        if self._pending is not None:
+            state["pending"] = dict(self._pending)
         return state
 
     def set_extra_state(self, state: dict[str, Any]) -> None:
@@ -332,6 +382,7 @@ class OnlineSFA(SFA):
         self._recent = state.get("recent")
         self._stats = _stats_of(state, self.matmul_dtype) if "scatter" in state else None
         self._blocks = [_stats_of(b, self.matmul_dtype) for b in state.get("blocks", [])]
+        self._pending = state.get("pending")
 
     def extra_repr(self) -> str:
         return (
