@@ -164,7 +164,7 @@ def test_full_rank_floor_never_keeps_what_the_eigenvalue_rule_drops(smallest):
 
 
 def test_large_full_rank_sfa_takes_the_pencil_and_matches_eigh(monkeypatch):
-    x = random_walk(3000, 150, seed=5)
+    x = random_walk(3000, 200, seed=5)
     calls = []
     orig = linalg.pencil_slowest
     monkeypatch.setattr(linalg, "_SUBSPACE_FROM", 100)
@@ -175,3 +175,13 @@ def test_large_full_rank_sfa_takes_the_pencil_and_matches_eigh(monkeypatch):
     slow = SFA(10).fit(x)
     torch.testing.assert_close(fast.delta, slow.delta, rtol=1e-9, atol=0)
     torch.testing.assert_close(fast.projection, slow.projection, rtol=1e-6, atol=1e-9)
+
+
+def test_many_features_of_a_large_input_skip_the_pencil(monkeypatch):
+    x = random_walk(3000, 150, seed=6)
+    calls = []
+    orig = linalg.pencil_slowest
+    monkeypatch.setattr(linalg, "_SUBSPACE_FROM", 100)
+    monkeypatch.setattr(linalg, "pencil_slowest", lambda *a, **k: calls.append(1) or orig(*a, **k))
+    sfa = SFA(60).fit(x)  # 3 * (2 * 60 + 32) > 150: a full eigh is cheaper
+    assert calls == [] and sfa.projection.shape == (150, 60)

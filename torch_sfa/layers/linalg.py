@@ -217,10 +217,12 @@ class Sphere:
         """The k smallest eigenvalues (ascending) of W^T a W and their directions W v (D, k):
         SFA's slowest features for the difference covariance ``a`` (D, D).
 
-        A large full-rank R goes through `pencil_slowest` (no D^3 step besides one Cholesky
-        of ``a``; ``tol``: its residual tolerance); the rest, or a pencil that fails, through
-        `reduce` and `slowest`."""
-        if self.corr is not None and self.corr.shape[0] >= _SUBSPACE_FROM:
+        A large full-rank R, of which few directions are asked (as in `slowest`), goes
+        through `pencil_slowest` (no D^3 step besides one Cholesky of ``a``; ``tol``: its
+        residual tolerance); the rest, or a pencil that fails, through `reduce` and
+        `slowest`."""
+        d = self.rank
+        if self.corr is not None and d >= _SUBSPACE_FROM and 3 * (2 * k + 32) <= d:
             a_s = _scaled(a, self.live, self.scale)
             got = pencil_slowest(a_s, self.corr, k, self.floor, tol=tol)
             if got is not None:
