@@ -26,7 +26,7 @@ as the lower layers produced it when each frame came in.
 A layer that has not solved yet stops the pass: the layers above it wait for its outputs.
 
 `IncSFA` layers (covariance-free, no periodic solve: a small exact solve after every chunk)
-learn from every chunk that reaches them under both schedules: each chunk changes them by
+learn from every chunk that reaches them under every schedule: each chunk changes them by
 its share of the memory only, so a layer above sees its input drift continuously, and its
 own forgetting bounds how many past lower solutions its statistics mix (the cascade's
 consistency argument). The schedule only decides among the `OnlineSFA` layers. An IncSFA
@@ -84,7 +84,7 @@ def update(
     `torch_sfa.fit` (Noise and dropout in training mode, the rest in eval mode). A fittable
     layer that cannot learn online (e.g. SFA) must be fitted already and stays as it is.
 
-    `IncSFA` layers update from every chunk that reaches them, under both schedules (see
+    `IncSFA` layers update from every chunk that reaches them, under every schedule (see
     the module docstring).
 
     ``schedule``: ``"cascade"``: every `OnlineSFA` updates from its input (and re-solves
