@@ -148,7 +148,7 @@ def update(
                         x, starts = _apply(m, x, starts)
                 else:
                     x, starts = _apply(m, x, starts)
-        if swap and active is exact[-1] and exact[-1].solves > top_solves:
+        if swap and exact and active is exact[-1] and exact[-1].solves > top_solves:
             for m in exact:  # the top has solved: serve the whole refit at once
                 m.commit()
     finally:

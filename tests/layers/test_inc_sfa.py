@@ -247,9 +247,9 @@ def test_fit_and_update_in_a_stack():
     stack = nn.Sequential(ts.IncSFA(4, whiten_dim=8), ts.QuadraticExpansion(), ts.IncSFA(3))
     ts.fit(stack, x[:, :500])
     assert [m.solves for m in online_layers(stack)] == [1, 1]
-    for schedule in ("cascade", "sweep"):
+    for schedule in ("cascade", "sweep", "swap"):
         update(stack, x[:, 500:750], schedule=schedule)
-    assert [m.solves for m in online_layers(stack)] == [3, 3]  # every chunk, both schedules
+    assert [m.solves for m in online_layers(stack)] == [4, 4]  # every chunk, every schedule
     assert stack(x).shape == (4, 1000, 3)
 
 
