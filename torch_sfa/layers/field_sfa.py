@@ -8,7 +8,7 @@ import torch
 from torch import Tensor
 
 from .base import FitStats
-from .linalg import fix_signs, fold_is_safe, folded_bias, output_count
+from .linalg import fix_signs, fold_is_safe, folded_bias, output_count, symmetric_part
 from .sfa import SFA
 
 #: time steps are processed in blocks of about this many elements (matmul_dtype copies)
@@ -252,7 +252,8 @@ class FieldSFA(SFA):
         nd = float(st.nd.sum())
         if nd == 0:
             raise ValueError(f"{name}: no time differences to fit")
-        self._solve_from(st.shift + m, cov, symmetric_of(st.dscatter.sum(0)) / nd)
+        dcov = symmetric_part(st.dscatter.sum(0)) / nd  # full products: symmetric to rounding
+        self._solve_from(st.shift + m, cov, dcov)
 
     # -- forward ------------------------------------------------------------------------
     def forward(self, x: Tensor) -> Tensor:
@@ -276,8 +277,3 @@ class FieldSFA(SFA):
     def extra_repr(self) -> str:
         shared = ", shared=True" if self.shared else ""
         return f"fields={self.fields}{shared}, {super().extra_repr()}"
-
-
-def symmetric_of(a: Tensor) -> Tensor:
-    """(a + a^T) / 2: the batched scatters are full products, symmetric up to rounding."""
-    return (a + a.T) * 0.5
