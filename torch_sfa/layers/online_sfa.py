@@ -182,8 +182,7 @@ class OnlineSFA(SFA):
         if self._stats is None and not self._blocks:
             raise ValueError(f"{name}: nothing to solve: no data was given to update or fit")
         with fitting_mode():
-            previous = (self.mean, self.projection, self.delta) if self.is_fitted else None
-            served = {k: getattr(self, k) for k in _SOLUTION} if previous is not None else None
+            served = self._solution() if self.is_fitted else None
             if self.window is not None:
                 if self._stats is not None:  # the current block is finished
                     self._blocks.append(self._stats)
@@ -192,15 +191,22 @@ class OnlineSFA(SFA):
             else:
                 self._recentre()
             self._solve()
-            if previous is not None:
-                self._align_to(*previous)
-            if self.hold and served is not None:  # keep serving the old one until commit
-                self._pending = {k: getattr(self, k) for k in _SOLUTION}
-                for k, v in served.items():
-                    setattr(self, k, v)
+            if served is not None:
+                self._align_to(served["mean"], served["projection"], served["delta"])
+                if self.hold:  # keep serving the old one until commit
+                    self._pending = self._solution()
+                    self._serve(served)
         self._since_solve, self._recent = 0, None
         self.solves += 1
         return self
+
+    def _solution(self) -> dict[str, Tensor]:
+        """The buffers a solve sets, as served now."""
+        return {k: getattr(self, k) for k in _SOLUTION}
+
+    def _serve(self, solution: dict[str, Tensor]) -> None:
+        for k, v in solution.items():
+            setattr(self, k, v)
 
     @property
     def has_pending(self) -> bool:
@@ -211,8 +217,7 @@ class OnlineSFA(SFA):
         """Serve the held solution (if any) from now on; True when there was one."""
         if self._pending is None:
             return False
-        for k, v in self._pending.items():
-            setattr(self, k, v)
+        self._serve(self._pending)
         self._pending = None
         return True
 
@@ -223,14 +228,12 @@ class OnlineSFA(SFA):
         if self._pending is None:
             yield self
             return
-        served = {k: getattr(self, k) for k in _SOLUTION}
-        for k, v in self._pending.items():
-            setattr(self, k, v)
+        served = self._solution()
+        self._serve(self._pending)
         try:
             yield self
         finally:
-            for k, v in served.items():
-                setattr(self, k, v)
+            self._serve(served)
 
     def _add_block(self, x: Tensor, starts: Tensor | None) -> None:
         """Forget by the block's age, then add its frames (weights by age within it) and
