@@ -79,6 +79,18 @@ def fmt(values: list[float]) -> str:
     return " / ".join(f"{v:.3f}" for v in values)
 
 
+def print_recovery(curve: list[tuple[int, list[float]]], before: list[float], name: str) -> None:
+    """The table of a stack's correlations after the drift, and the first measurement at
+    >= 0.9 of the pre-drift correlations ``before`` in every column."""
+    print(f"\n| frames after the drift | {name} | >= 0.9 of pre-drift |\n|---|---|---|")
+    recovered = None
+    for n, c in curve:
+        ok = all(x >= 0.9 * y for x, y in zip(c, before, strict=True))
+        recovered = n if ok and recovered is None else recovered
+        print(f"| {n} | {fmt(c)} | {'yes' if ok else 'no'} |")
+    print(f"recovered after: {recovered if recovered is not None else 'not within'} frames")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--image-size", type=int, default=10)
@@ -190,13 +202,7 @@ def main() -> None:
         stack = online()
         after = walk(drifted, a.frames, "online-drift")
         curve = stream(stack, after, lambda s: table_corr(s, fresh_after, names))
-        print("\n| frames after the drift | online | >= 0.9 of pre-drift |\n|---|---|---|")
-        recovered = None
-        for n, c in curve:
-            ok = all(x >= 0.9 * y for x, y in zip(c, before, strict=True))
-            recovered = n if ok and recovered is None else recovered
-            print(f"| {n} | {fmt(c)} | {'yes' if ok else 'no'} |")
-        print(f"recovered after: {recovered if recovered is not None else 'not within'} frames")
+        print_recovery(curve, before, "online")
 
     speed_parts = {"speed", "incsfa_speed"} & parts
     if speed_parts:
@@ -280,13 +286,7 @@ def main() -> None:
         for p in dims:
             curve = stream(incsfa(p), after, lambda s: table_corr(s, fresh_after, names))
             print(f"\nIncSFA whiten_dim {p}, half_life {a.inc_half_life:g}")
-            print("\n| frames after the drift | IncSFA | >= 0.9 of pre-drift |\n|---|---|---|")
-            recovered = None
-            for n, c in curve:
-                ok = all(x >= 0.9 * y for x, y in zip(c, before, strict=True))
-                recovered = n if ok and recovered is None else recovered
-                print(f"| {n} | {fmt(c)} | {'yes' if ok else 'no'} |")
-            print(f"recovered after: {recovered if recovered is not None else 'not within'} frames")
+            print_recovery(curve, before, "IncSFA")
 
 
 def wide_part(a: argparse.Namespace, d: int = 1024, k: int = 4, n: int = 64) -> None:
