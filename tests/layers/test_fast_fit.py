@@ -163,12 +163,18 @@ def test_full_rank_floor_never_keeps_what_the_eigenvalue_rule_drops(smallest):
     assert (floor is not None) == (smallest >= 1e-9)  # tight: 1e-9 is 3.3x above tol * 3
 
 
-def test_large_full_rank_sfa_takes_the_pencil_and_matches_eigh(monkeypatch):
-    x = random_walk(3000, 200, seed=5)
-    calls = []
+def _count_pencil_calls(monkeypatch) -> list[int]:
+    """Inputs from 100 columns on count as large; the list grows by one per pencil solve."""
+    calls: list[int] = []
     orig = linalg.pencil_slowest
     monkeypatch.setattr(linalg, "_SUBSPACE_FROM", 100)
     monkeypatch.setattr(linalg, "pencil_slowest", lambda *a, **k: calls.append(1) or orig(*a, **k))
+    return calls
+
+
+def test_large_full_rank_sfa_takes_the_pencil_and_matches_eigh(monkeypatch):
+    x = random_walk(3000, 200, seed=5)
+    calls = _count_pencil_calls(monkeypatch)
     fast = SFA(10).fit(x)
     assert calls == [1]
     monkeypatch.setattr(linalg, "_SUBSPACE_FROM", 10**9)
@@ -179,9 +185,6 @@ def test_large_full_rank_sfa_takes_the_pencil_and_matches_eigh(monkeypatch):
 
 def test_many_features_of_a_large_input_skip_the_pencil(monkeypatch):
     x = random_walk(3000, 150, seed=6)
-    calls = []
-    orig = linalg.pencil_slowest
-    monkeypatch.setattr(linalg, "_SUBSPACE_FROM", 100)
-    monkeypatch.setattr(linalg, "pencil_slowest", lambda *a, **k: calls.append(1) or orig(*a, **k))
+    calls = _count_pencil_calls(monkeypatch)
     sfa = SFA(60).fit(x)  # 3 * (2 * 60 + 32) > 150: a full eigh is cheaper
     assert calls == [] and sfa.projection.shape == (150, 60)
