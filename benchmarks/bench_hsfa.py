@@ -14,7 +14,8 @@ beside MDP 3.6's hinet network of the same plan on the same Pong frames.
    batch ``(100, D)`` (100 single frames), with all torch threads and with ``--threads``.
 2. Beside MDP (``--compare-size``, default 100x100): ``--envs`` x ``--steps`` training frames
    (tag "collect") and ``--test-steps`` held-out frames per env (tag "analysis") of
-   ``train.py task=pong``. Ours: hsfa_stack; MDP: per level of `hsfa_plan` a
+   ``train.py task=pong`` (``--aim-prob 0.3``: the walk of ``experiment=hsfa_large``).
+   Ours: hsfa_stack; MDP: per level of `hsfa_plan` a
    ``Rectangular2dSwitchboard`` and a ``CloneLayer`` of a ``FlowNode`` (noise, SFANode
    (reduce), CutoffNode, noise, QuadraticExpansionNode, SFANode(out), CutoffNode), then
    the flat top (a CutoffNode after each SFANode but the last, as our nn.Hardtanh). MDP's fields
@@ -33,7 +34,10 @@ beside MDP 3.6's hinet network of the same plan on the same Pong frames.
    column is printed.
 
 OMP_WAIT_POLICY defaults to PASSIVE (see bench_layers.py), THP_MEM_ALLOC_ENABLE to 1 (see
-train.py).
+train.py). The forward speed is measured with ``OMP_WAIT_POLICY=ACTIVE``: a forward is
+hundreds of short parallel ops, and a sleeping OpenMP thread wakes too late for each of
+them (PASSIVE halves the 2-thread speed on this machine); train.py runs under libgomp's
+default (spin a while, then sleep), which measures like ACTIVE (docs/results.md).
 """
 
 from __future__ import annotations
@@ -79,10 +83,15 @@ FORCES = ("ball_x", "ball_y", "paddle_y")
 SLOWEST = 8
 
 
-def pong(size: int, envs: int, frames: int, tag: str, seed: int = 0) -> Data:
+def pong(
+    size: int, envs: int, frames: int, tag: str, seed: int = 0, aim_prob: float | None = None
+) -> Data:
     """``frames`` random-walk frames of ``train.py task=pong task.image_size=size`` from
-    ``envs`` envs, tag "collect" (training) or "analysis" (held out), as a run draws them."""
+    ``envs`` envs, tag "collect" (training) or "analysis" (held out), as a run draws them;
+    ``aim_prob``: ``task.walk.aim_prob`` (None: the task's default)."""
     overrides = ["task=pong", f"task.image_size={size}", f"collect.envs={envs}", f"seed={seed}"]
+    if aim_prob is not None:
+        overrides.append(f"task.walk.aim_prob={aim_prob}")
     overrides.append(f"paths.output_dir={tempfile.gettempdir()}")  # nothing is written
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         cfg = compose("config", overrides=overrides)
@@ -214,8 +223,8 @@ def best_corr(y: torch.Tensor, force: torch.Tensor) -> list[float]:
 def compare(args: argparse.Namespace, device: torch.device) -> tuple[list[list[str]], str]:
     """Table rows (quantity, ours, MDP, ratio) of the MDP comparison, and the plan said."""
     size = args.compare_size
-    train = pong(size, args.envs, args.envs * args.steps, "collect")
-    test = pong(size, args.envs, args.envs * args.test_steps, "analysis")
+    train = pong(size, args.envs, args.envs * args.steps, "collect", aim_prob=args.aim_prob)
+    test = pong(size, args.envs, args.envs * args.test_steps, "analysis", aim_prob=args.aim_prob)
     plan = hsfa_plan((size, size), **SETTINGS)
     if DEFAULTS["degree"] != 2:
         raise SystemExit("MDP's QuadraticExpansionNode is degree 2 only")
@@ -278,6 +287,9 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--envs", type=int, default=20)
     p.add_argument("--steps", type=int, default=500, help="training frames per env")
     p.add_argument("--test-steps", type=int, default=200, help="held-out frames per env")
+    p.add_argument(
+        "--aim-prob", type=float, default=None, help="the walk's task.walk.aim_prob (comparison)"
+    )
     p.add_argument("--mdp-python", default=None, help="an interpreter with MDP 3.6")
     p.add_argument("--mdp-repeats", type=int, default=3, help="MDP forward timings (median)")
     args = p.parse_args(argv)
@@ -285,7 +297,8 @@ def main(argv: list[str] | None = None) -> None:
     device = torch.device(args.device)
     load = Path("/proc/loadavg").read_text().split()[0] if Path("/proc/loadavg").exists() else "?"
     print(
-        f"load={load} device={device} threads={torch.get_num_threads()} "
+        f"load={load} OMP_WAIT_POLICY={os.environ['OMP_WAIT_POLICY']} device={device} "
+        f"threads={torch.get_num_threads()} "
         f"settings={SETTINGS} defaults={DEFAULTS} plan features={LEVEL_FEATURES}"
     )
     if args.sizes:

@@ -130,8 +130,9 @@ def monomials_along(x: Tensor, degree: int, dim: int, out: Tensor | None = None)
     C(n+d, d) - 1 there. In that order the degree-k monomials starting with x_i are x_i
     times a contiguous suffix of the degree-(k-1) ones, so each degree takes n broadcast
     products of whole slabs (no per-monomial work, no gather). Used feature-major ((n, N),
-    dim 0) by `PolynomialExpansion` and on (N, n, H, W) images (dim 1) by
-    `torch_sfa.layers.field_levels`. Written into one buffer unless autograd needs the
+    dim 0) by `PolynomialExpansion`, on blocks of images ((n, N, H, W), dim 0) by
+    `torch_sfa.layers.field_levels` and on (N, n, H, W) images (dim 1) in its autograd
+    path. Written into one buffer unless autograd needs the
     parts: ``out`` if given, whose first n entries along ``dim`` must already hold x (x is
     then usually that view of it: the caller saves the copy)."""
     n = x.shape[dim]

@@ -11,10 +11,10 @@ image batch, channels first, from the frames to the top, with one op per layer:
 - Switchboard + SFA: the input minus the mean image (the per-field means are the
   fields of one image, `mean_image`), then one strided convolution, the projections as
   filters;
-- PolynomialExpansion: products of whole channel slabs (`monomials_along`, dim 1), the
-  monomials as channels in the expansion's order;
-- FieldSFA after it: a 1x1 convolution (one batched GEMM) and its per-field means (a
-  bias, or subtracted first where the bias would lose precision);
+- PolynomialExpansion: products of whole channel slabs (`monomials_along`, dim 0 of a
+  block's channels-first monomials), in the expansion's order;
+- FieldSFA after it: a 1x1 convolution (one GEMM per block of frames) and its per-field
+  means (a bias, or subtracted first where the bias would lose precision);
 - JoinFields + the next Switchboard: nothing; the image *is* the next level's grid (the
   grid ``(rows, cols, K)`` channels-last in the features is this image channels-first).
 
@@ -204,9 +204,10 @@ def _level(img: Tensor, level: FieldLevel, next_mean: Tensor | None, centre: boo
     already (by the level below). The expansion and the 1x1 GEMM go in blocks of frames
     whose monomials fit ``_BLOCK_BYTES`` (the level's widest data, kept in the CPU
     caches): per block, the convolution's output is copied (and clipped, with a cut)
-    straight into the monomials' buffer (channels first: the expansion multiplies whole
-    channel slabs), and the GEMM writes (N, P, K), the channels-last memory the next
-    strided convolution is fastest on; the bias, cut and shift follow on the block.
+    straight into one reused buffer of the block's monomials, feature-major (M, frames *
+    P), so the expansion multiplies whole channel slabs of the block and the GEMM is one
+    mm whose output is (frames, P, K), the channels-last memory the next strided
+    convolution is fastest on; the bias, cut and shift follow on the block.
     The second SFA's per-field means are folded into a bias where that is safe in the
     input's dtype (`fold_is_safe`), else subtracted from the monomials; without a cut
     after it, the bias also takes the next level's centring."""
@@ -237,21 +238,25 @@ def _level(img: Tensor, level: FieldLevel, next_mean: Tensor | None, centre: boo
         return z.view(n, rows, cols, -1).permute(0, 3, 1, 2)
     per = max(1, _BLOCK_BYTES // (m * p * y.element_size()))
     z = y.new_empty(n, p, w.shape[1])
+    # one buffer for every block (a fresh one would fault its pages in each time), the
+    # monomials feature-major, (m, frames * p): the products are long slabs, and the GEMM
+    # is one mm whose output is already (frames, p, K)
+    buf = y.new_empty(m * min(per, n) * p)
     for a in range(0, n, per):
         b = min(per, n - a)
-        e = y.new_empty(b, m, rows, cols)
-        head = e[:, :k]
+        e = buf[: m * b * p].view(m, b * p)
+        head = e[:k].view(k, b, rows, cols)
+        src = y[a : a + b].transpose(0, 1)
         if cut1 is None:
-            head.copy_(y[a : a + b])
+            head.copy_(src)
         else:
-            torch.clamp(y[a : a + b], *cut1, out=head)
-        monomials_along(head, degree, 1, out=e)
+            torch.clamp(src, *cut1, out=head)
+        monomials_along(e[:k], degree, 0, out=e)
         if not fold:
-            e.sub_(means)
-        # bmm reads the transposed monomials in place; the block's outputs are still in
-        # the caches for the bias, the cut and the shift
+            e.view(m, b, p).sub_(means.view(m, 1, p))
+        # the block's outputs are still in the caches for the bias, the cut and the shift
         zb = z[a : a + b]
-        torch.bmm(e.view(b, m, p).transpose(1, 2), w.expand(b, *w.shape), out=zb)
+        torch.mm(e.T, w, out=zb.view(b * p, -1))
         if bias is not None:
             zb.add_(bias)
         if cut2 is not None:
