@@ -34,10 +34,11 @@ beside MDP 3.6's hinet network of the same plan on the same Pong frames.
    column is printed.
 
 OMP_WAIT_POLICY defaults to PASSIVE (see bench_layers.py), THP_MEM_ALLOC_ENABLE to 1 (see
-train.py). The forward speed is measured with ``OMP_WAIT_POLICY=ACTIVE``: a forward is
-hundreds of short parallel ops, and a sleeping OpenMP thread wakes too late for each of
-them (PASSIVE halves the 2-thread speed on this machine); train.py runs under libgomp's
-default (spin a while, then sleep), which measures like ACTIVE (docs/results.md).
+train.py). For the forward speed, run it as train.py runs, under libgomp's default policy
+(spin a while, then sleep): ``OMP_WAIT_POLICY= python benchmarks/bench_hsfa.py ...`` (an
+empty value is the default), or with ``ACTIVE``. A forward is hundreds of short parallel
+ops, and a sleeping (PASSIVE) OpenMP thread wakes too late for each of them: PASSIVE
+halves the 2-thread speed on this machine (docs/results.md).
 """
 
 from __future__ import annotations

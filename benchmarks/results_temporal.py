@@ -35,6 +35,8 @@ VARIANTS: dict[str, list[str]] = {
     "sfa": ["features=sfa"],
     "time_frame": ["features=sfa", "task.time_frame=true"],
     "deltas": ["features=sfa", "features.deltas=true"],
+    "velocities": ["features=sfa", "features.velocities=4"],
+    "velocities8": ["features=sfa", "features.velocities=8"],
     "difference": ["features=temporal_sfa", "features.stack.temporal=difference"],
     "delay3": ["features=temporal_sfa", "features.stack.temporal=delay", "features.stack.frames=3"],
     "echo_input": ["features=temporal_sfa", "features.stack.temporal=echo_state"],

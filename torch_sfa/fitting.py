@@ -9,7 +9,11 @@ The rules `fit` follows, in one place:
 - Modes: fittable layers, `torch_sfa.Noise` and torch's dropout layers (the regularisers
   whose training-mode noise is the point, `TRAIN_DURING_FIT`) run in training mode; every
   other module (BatchNorm, custom modules) runs in eval mode, so fitting changes no state
-  but that of the fitted layers. The module is returned in eval mode.
+  but that of the fitted layers. The module is returned in eval mode. A fittable layer
+  with ``fit_on_clean_input = True`` (`torch_sfa.DifferenceSFA`: a head that reads
+  the stack's features as they will be served) is fitted on the outputs of the layers
+  before it with those regularisers off (`clean_input`): in memory from the data again,
+  from a stream in its own pass.
 - Randomness: every seeded `Noise` is reseeded at the start (`Noise.reseed`), so a fit is a
   function of the stack's configuration, its seeds and the data: refitting gives the
   state a fresh stack would get. A stream is re-run once per fittable layer, and each
@@ -29,6 +33,7 @@ The rules `fit` follows, in one place:
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from itertools import chain
 from typing import Any
 
@@ -45,6 +50,26 @@ CACHE_BYTES = 1 << 30
 
 #: leaf types that keep training mode during `fit` (everything else not fitted runs in eval)
 TRAIN_DURING_FIT: tuple[type[nn.Module], ...] = (Noise, nn.modules.dropout._DropoutNd)
+
+
+def clean_input(m: nn.Module) -> bool:
+    """Whether ``m`` is fitted on its input as an eval-mode prefix gives it (the
+    `TRAIN_DURING_FIT` regularisers before it off): ``fit_on_clean_input = True``."""
+    return bool(getattr(m, "fit_on_clean_input", False))
+
+
+@contextmanager
+def _regularisers_off(layers: Sequence[nn.Module]) -> Iterator[None]:
+    """The `TRAIN_DURING_FIT` modules in ``layers`` in eval mode, restored after."""
+    found = [n for m in layers for n in m.modules() if isinstance(n, TRAIN_DURING_FIT)]
+    modes = [n.training for n in found]
+    for n in found:
+        n.eval()
+    try:
+        yield
+    finally:
+        for n, mode in zip(found, modes, strict=True):
+            n.train(mode)
 
 
 def leaves(module: nn.Module) -> list[nn.Module]:
@@ -215,8 +240,15 @@ def _fit_in_memory(
     layers: list[nn.Module], fittable: list[int], chunks: list[Chunk], done: Any
 ) -> None:
     last = fittable[-1] if fittable else -1
+    # the data itself (the caller holds it, so this list costs no memory) for the layers
+    # fitted on clean inputs
+    originals = list(chunks) if any(clean_input(layers[i]) for i in fittable) else []
     for i, m in enumerate(layers[: last + 1]):
-        if i in fittable:
+        if i in fittable and clean_input(m):
+            with _regularisers_off(layers[:i]):
+                _fit_layer(m, (run_layers(layers[:i], x, s) for x, s in originals))
+            done(i, m)
+        elif i in fittable:
             _fit_layer(m, chunks)
             done(i, m)
         if i < last:
@@ -236,6 +268,14 @@ def _fit_stream(
 
     chunks_per_pass = 0
     for pos, i in enumerate(fittable):
+        m = layers[i]
+        if clean_input(m):  # a pass of its own, the regularisers before it off
+            with _regularisers_off(layers[:i]):
+                counted = _counting(fresh(layers[:i]))
+                _fit_layer(m, counted)
+            chunks_per_pass = counted.count
+            done(i, m)
+            continue
         chunks = fresh(layers[:i])
         first = next(chunks, None)  # its size decides whether this pass is kept
         chunks = chain([] if first is None else [first], chunks)
@@ -243,13 +283,13 @@ def _fit_stream(
             cache_bytes > 0
             and chunks_per_pass
             and first is not None
+            and not any(clean_input(layers[j]) for j in fittable[pos:])
             and first[0].numel() * first[0].element_size() * chunks_per_pass <= cache_bytes
         ):
             kept = list(chunks)
             rest = [j - i for j in fittable[pos:]]
             _fit_in_memory(layers[i:], rest, kept, lambda j, m, i=i: done(j + i, m))
             return
-        m = layers[i]
         counted = _counting(chunks)
         _fit_layer(m, counted)
         chunks_per_pass = counted.count

@@ -9,8 +9,9 @@ source: frames        # what the pipeline reads: frames (flattened images) | dri
 k: 8                  # int | auto (slower than the slowest non-constant input) | all
 select: slowest       # slowest: the k with the smallest eta | first: the first k outputs
 standardize: true     # zero mean, unit variance on the collected data (SFA outputs are already)
-rl_noise_std: 0.0
-deltas: false         # true: the policy also sees y_t - y_(t-1) of its k features (2k inputs)     # Gaussian noise added to the standardized features during RL
+rl_noise_std: 0.0     # Gaussian noise added to the standardized features during RL
+deltas: false         # true: the policy also sees y_t - y_(t-1) of its k features (2k inputs)
+velocities: 0         # n > 0: the policy also sees the n slowest features of the stack outputs' time differences
 stack:                # built by calling _target_ with the other keys (null values: the default)
   _target_: torch_sfa.stacks.sfa_stack
   layers: 5

@@ -1,5 +1,6 @@
 """Temporal features through the config (issue 15): features=temporal_sfa, features.deltas,
-the beyond_* presets and their driving-force baselines; bad values name their key."""
+features.velocities, the beyond_* presets and their driving-force baselines; bad values
+name their key."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from torch import nn
 
 from torch_sfa.errors import ConfigError
 from torch_sfa.experiment import build
-from torch_sfa.layers import Difference, EchoState, TimeDelay
+from torch_sfa.layers import Difference, DifferenceSFA, EchoState, TimeDelay
 from torch_sfa.layers.temporal import FirstFeatures
 
 from .conftest import compose_cfg
@@ -60,9 +61,27 @@ def test_deltas_append_first_features_and_difference():
     assert [type(m) for m in df] == [Difference]
 
 
+def test_velocities_append_difference_sfa_keeping_the_k_features():
+    exp = validate("features=sfa", "features.velocities=4", "features.k=6")
+    assert (exp.features.k, exp.features.select) == ("all", "first")
+    last = exp.features.stack(0)[-1]
+    assert isinstance(last, DifferenceSFA) and (last.out_features, last.keep) == (4, 6)
+    df = validate("features=driving_force", "features.velocities=2", "features.k=all")
+    (layer,) = df.features.stack(0)
+    assert isinstance(layer, DifferenceSFA) and layer.keep is None  # all of the state
+
+
 @pytest.mark.parametrize(
     ("overrides", "key"),
     [
+        (["features=sfa", "features.velocities=2", "features.k=auto"], "features.velocities"),
+        (
+            ["features=sfa", "features.velocities=2", "features.deltas=true"],
+            "features.velocities",
+        ),
+        (["features=sfa", "features.velocities=-1"], "features.velocities"),
+        (["features=driving_force", "features.velocities=2", "features.k=9"], "features.k"),
+        (["features=sfa", "features.velocities=2", "features.k=40"], "features.k"),
         (["features=sfa", "features.deltas=true", "features.k=auto"], "features.deltas"),
         (["features=driving_force", "features.deltas=true", "features.k=9"], "features.k"),
         (["features=temporal_sfa", "features.stack.temporal=lstm"], "features.stack.temporal"),

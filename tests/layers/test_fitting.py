@@ -125,3 +125,42 @@ def test_stream_passes_redraw_the_same_noise():
     memory = fit(stack(), x)
     streamed = fit(stack(), lambda: iter([x]))
     torch.testing.assert_close(streamed(x), memory(x), rtol=1e-12, atol=1e-12)
+
+
+class _Recorder(SFA):
+    """An SFA that keeps the chunks it was fitted on."""
+
+    def __init__(self, clean: bool) -> None:
+        super().__init__(2)
+        self.fit_on_clean_input = clean
+        self.seen: list[torch.Tensor] = []
+
+    def partial_fit(self, chunk, episode_starts=None):
+        self.seen.append(chunk.clone())
+        return super().partial_fit(chunk, episode_starts)
+
+
+def _noisy_stack(clean: bool) -> nn.Sequential:
+    return nn.Sequential(
+        Noise(0.5, seed=3),
+        SFA(4),
+        Noise(0.5, seed=4),
+        _Recorder(clean),
+        Noise(0.5, seed=5),
+        _Recorder(False),
+    )
+
+
+def test_a_clean_input_layer_is_fitted_without_the_noise_before_it():
+    x = random_walk(400, 5, seed=4, batch=2)
+    for data in (x, lambda: iter([x[:1], x[1:]])):  # in memory, and a stream
+        noisy = fit(_noisy_stack(clean=False), data)
+        clean = fit(_noisy_stack(clean=True), data)
+        # the same first SFA: the noise before it still acts while it is fitted
+        torch.testing.assert_close(clean[1].projection, noisy[1].projection)
+        # the clean recorder saw the first SFA's eval outputs, the other one noisy ones
+        torch.testing.assert_close(torch.cat(clean[3].seen), clean[1](x))
+        assert (torch.cat(noisy[3].seen) - noisy[1](x)).abs().max() > 0.1
+        # after it the noise is back on: the last layer sees noisy inputs in both fits
+        last_in = clean[3](clean[1](x))
+        assert (torch.cat(clean[5].seen) - last_in).abs().max() > 0.1

@@ -3,6 +3,7 @@ the reset and stay with its row while other episodes finish."""
 
 from __future__ import annotations
 
+import pytest
 import torch
 from rl_tiny_env import TinyEnv
 
@@ -27,10 +28,23 @@ def _record(env: TinyEnv, features, params: torch.Tensor, steps: int) -> list[to
     return [torch.stack(s) for s in seen]
 
 
-def test_policy_features_with_deltas_match_the_sequence_forward():
+def _velocity_sfa() -> torch.nn.Module:
+    """DifferenceSFA(2, keep=2) fitted on random walks of a 2-d state."""
+    g = torch.Generator().manual_seed(0)
+    walks = torch.randn(4, 200, 2, generator=g).cumsum(1)
+    return torch_sfa.fit(torch_sfa.DifferenceSFA(2, keep=2, clip=False), walks)
+
+
+@pytest.mark.parametrize("kind", ["deltas", "velocities"])
+def test_policy_features_with_deltas_match_the_sequence_forward(kind):
     lengths = torch.tensor([3, 7, 5, 7])
     env = TinyEnv(lengths, torch.tensor([0.1, -0.5, 0.3, 0.9]))
-    stack = torch.nn.Sequential(torch_sfa.layers.temporal.FirstFeatures(2), torch_sfa.Difference())
+    if kind == "deltas":
+        stack = torch.nn.Sequential(
+            torch_sfa.layers.temporal.FirstFeatures(2), torch_sfa.Difference()
+        )
+    else:  # features.velocities: the state, then the slow features of its differences
+        stack = torch.nn.Sequential(_velocity_sfa())
     mean = torch.tensor([0.1, 1.0, 0.0, 0.5])
     std = torch.tensor([2.0, 3.0, 0.5, 0.25])
     feats = PolicyFeatures(stack, torch.arange(4), mean, std)
@@ -53,7 +67,8 @@ def test_policy_features_with_deltas_match_the_sequence_forward():
     for i in range(4):
         expected = feats(df[i].unsqueeze(0)).squeeze(0)  # the whole episode at once
         assert torch.allclose(torch.stack(got[i]), expected, atol=1e-6)
-        assert torch.allclose(torch.stack(got[i])[0, 2:], -mean[2:] / std[2:])  # d = 0 at reset
+        if kind == "deltas":  # d = 0 at reset
+            assert torch.allclose(torch.stack(got[i])[0, 2:], -mean[2:] / std[2:])
 
 
 def test_a_bare_module_with_a_reservoir_steps_per_episode():

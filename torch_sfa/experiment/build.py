@@ -225,8 +225,14 @@ def build_features(
             )
         del probe
     k, select = settings.k, settings.select.value
+    if settings.deltas and settings.velocities:
+        why = "and features.deltas are two kinds of policy input: set one of them"
+        raise ConfigError("features.velocities", settings.velocities, why)
     if settings.deltas:
         stack = _with_deltas(stack, k)
+        k, select = "all", "first"
+    if settings.velocities:
+        stack = _with_velocities(stack, k, settings.velocities)
         k, select = "all", "first"
     return Features(
         name=settings.name,
@@ -257,6 +263,25 @@ def _with_deltas(stack: Callable[[int], nn.Module] | None, k: int | str) -> Any:
         return nn.Sequential(*mods, Difference("both"))
 
     return with_deltas
+
+
+def _with_velocities(stack: Callable[[int], nn.Module] | None, k: int | str, n: int) -> Any:
+    """``features.velocities``: the stack, then `DifferenceSFA(n, keep=k)`: the policy sees
+    the stack's first k outputs (an SFA stack's k slowest, the driving force's first k; all
+    for k = all) and the n slowest linear features of the time differences of all its
+    outputs, standardized like any output."""
+    from torch_sfa.layers import DifferenceSFA
+
+    if k == "auto":
+        why = "needs features.k an integer or all: the k columns are chosen before the analysis"
+        raise ConfigError("features.velocities", n, why)
+    keep = k if isinstance(k, int) else None
+
+    def with_velocities(s: int) -> nn.Module:
+        mods = [] if stack is None else [stack(s)]
+        return nn.Sequential(*mods, DifferenceSFA(n, keep=keep))
+
+    return with_velocities
 
 
 def _with_image_shape(factory: Any, source: str, frame_shape: tuple[int, ...] | None) -> Any:

@@ -154,6 +154,9 @@ class FeaturesConfig:
     ``stack``: null, or a stack schema with ``_target_`` (built with the derived seed).
     ``deltas``: the policy sees the k features and their time differences (2k inputs;
     ``build`` appends `FirstFeatures(k)` and `Difference` to the stack).
+    ``velocities``: the policy sees the k features and the ``velocities`` slowest linear
+    features of the time differences of all the stack's outputs (k + velocities inputs;
+    ``build`` appends `DifferenceSFA(velocities, keep=k)`); 0: none.
     """
 
     name: str = "custom"
@@ -163,6 +166,7 @@ class FeaturesConfig:
     standardize: bool = True
     rl_noise_std: float = 0.0
     deltas: bool = False
+    velocities: int = 0
     stack: Any = None
 
     def __post_init__(self) -> None:
@@ -171,6 +175,7 @@ class FeaturesConfig:
         if not (k in ("auto", "all") or (integer and k >= 1)):
             raise ArgumentError("features", "k", k, "must be an integer >= 1, auto or all")
         _check_number("features", "rl_noise_std", self.rl_noise_std)
+        _check_int("features", "velocities", self.velocities, 0)
 
 
 def builds(factory: Any, *, exclude: tuple[str, ...] = ("seed",)) -> type:

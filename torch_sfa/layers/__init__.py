@@ -3,6 +3,7 @@ layers (differences, delays, an echo-state reservoir), and the receptive fields 
 hierarchical SFA."""
 
 from .base import FitLayer, NotFittedError, is_fittable
+from .difference_sfa import DifferenceSFA
 from .expansion import PolynomialExpansion, QuadraticExpansion
 from .field_sfa import FieldSFA
 from .fields import JoinFields, Switchboard
@@ -30,6 +31,7 @@ __all__ = [
     "FastICA",
     "TimeFrames",
     "Difference",
+    "DifferenceSFA",
     "TimeDelay",
     "EchoState",
     "Switchboard",

@@ -6,23 +6,24 @@ Each runs two ways that agree (tested):
 
 - ``forward(x, episode_starts=None)``: whole sequences. Nothing crosses t=0 or an episode
   start (``episode_starts[..., t]`` True): a difference is 0 there, a delay repeats the
-  episode's first step, the reservoir starts from the zero state. `torch_sfa.fit` calls
-  ``forward(x)`` without the starts, so within a fit these layers run through episode
-  starts; ``transform_starts`` leaves the starts as they are, so the next SFA drops
-  only the difference at each start and keeps those after it. A step that mixes two
-  episodes (a difference across the start, a window holding frames of both) then differs
-  a lot from its successor and comes out fast, not slow. (Marking those steps as starts
-  too, as `TimeFrames` does, removes every difference they take part in: on Pong, SFA
-  after `Difference` then returned the rare mixed steps as its slowest features, each
-  |r| <= 0.05 with the game state.) ``takes_episode_starts`` flags that a fit could hand
-  the starts over instead.
+  episode's first step, the reservoir starts from the zero state. ``takes_episode_starts``
+  marks these layers: `torch_sfa.fit`, the experiment's analysis and the online learner
+  hand them the starts (`torch_sfa.fitting`), as a rollout resets them per episode; a
+  plain ``forward(x)`` runs through episode starts. ``transform_starts`` leaves the
+  starts as they are, so the next SFA drops only the difference at each start and keeps
+  those after it. (Marking the steps after a start as starts too, as `TimeFrames` does,
+  removes every difference they take part in: on Pong, SFA after `Difference` then
+  returned the rare mixed steps as its slowest features, each |r| <= 0.05 with the game
+  state.)
 - ``step(x (N, D), state) -> (y (N, D'), state)``: one time step of N episodes, for
   rollouts (`step_layers`); ``initial_state(x)`` is the state before an episode's first
   step. States are tuples of tensors whose first dim is the episode, so a caller can keep
   the rows of the episodes still running.
 
 `FirstFeatures` (the first k columns) is here too: with `Difference` it makes the policy
-input "k slowest features and their differences" (``features.deltas``).
+input "k slowest features and their differences" (``features.deltas``). `DifferenceSFA`
+(`torch_sfa.layers.difference_sfa`), SFA fitted on the differences beside the kept
+inputs, follows the same conventions (``features.velocities``).
 """
 
 from __future__ import annotations
@@ -93,36 +94,23 @@ def _episode_first(starts: Tensor | None, shape: tuple[int, ...], device: Any) -
     return marked.cummax(-1).values
 
 
-class Difference(nn.Module):
-    """Frame differences: ``[x_t, x_t - x_(t-1)]`` (``mode="both"``, shape (..., T, 2D)) or
-    ``x_t - x_(t-1)`` alone (``mode="difference"``, (..., T, D)).
-
-    The difference is 0 where x_(t-1) is not in the same episode: at t=0 and at each
-    episode start (``episode_starts[..., t]``), and at an episode's first step of a
-    rollout. A velocity read off positions: SFA on ``[x, dx]`` can return the velocity
-    of a slow oscillation as a feature as slow as the position (tests/layers/
-    test_temporal.py). Stateless in ``forward``; ``step`` keeps the previous input.
-    """
+class OneStepDifference:
+    """The sequence forward, the rollout step and the starts of a layer whose output is
+    ``self._out(x, d)``, d the one-step time difference (`time_difference`; 0 at t=0, at
+    each episode start and at an episode's first rollout step). A mixin before the
+    nn.Module (or the layer) class: `Difference`, `torch_sfa.layers.DifferenceSFA`."""
 
     takes_episode_starts = True
 
-    def __init__(self, mode: str = "both") -> None:
-        super().__init__()
-        self.mode = check_choice("Difference", "mode", mode, ("both", "difference"))
-
     def _out(self, x: Tensor, d: Tensor) -> Tensor:
-        return torch.cat((x, d), -1) if self.mode == "both" else d
+        raise NotImplementedError
 
     def forward(self, x: Tensor, episode_starts: Tensor | None = None) -> Tensor:
         starts = _check_sequences(type(self).__name__, x, episode_starts)
-        d = torch.zeros_like(x)
-        d[..., 1:, :] = x[..., 1:, :] - x[..., :-1, :]
-        if starts is not None:
-            d = d.masked_fill(starts.unsqueeze(-1), 0.0)
-        return self._out(x, d)
+        return self._out(x, time_difference(x, starts))
 
     def transform_starts(self, starts: Tensor) -> Tensor:
-        """Unchanged (see the module docstring)."""
+        """Unchanged: one output step per input step (see the module docstring)."""
         return starts
 
     def initial_state(self, x: Tensor) -> State:
@@ -133,8 +121,37 @@ class Difference(nn.Module):
         d = torch.where(started.unsqueeze(-1), x - prev, torch.zeros_like(x))
         return self._out(x, d), (x, torch.ones_like(started))
 
+
+class Difference(OneStepDifference, nn.Module):
+    """Frame differences: ``[x_t, x_t - x_(t-1)]`` (``mode="both"``, shape (..., T, 2D)) or
+    ``x_t - x_(t-1)`` alone (``mode="difference"``, (..., T, D)).
+
+    The difference is 0 where x_(t-1) is not in the same episode: at t=0 and at each
+    episode start (``episode_starts[..., t]``), and at an episode's first step of a
+    rollout. A velocity read off positions: SFA on ``[x, dx]`` can return the velocity
+    of a slow oscillation as a feature as slow as the position (tests/layers/
+    test_temporal.py). Stateless in ``forward``; ``step`` keeps the previous input.
+    """
+
+    def __init__(self, mode: str = "both") -> None:
+        super().__init__()
+        self.mode = check_choice("Difference", "mode", mode, ("both", "difference"))
+
+    def _out(self, x: Tensor, d: Tensor) -> Tensor:
+        return torch.cat((x, d), -1) if self.mode == "both" else d
+
     def extra_repr(self) -> str:
         return f"mode={self.mode!r}"
+
+
+def time_difference(x: Tensor, starts: Tensor | None) -> Tensor:
+    """``x_t - x_(t-1)`` along dim -2 of (..., T, D), 0 at t=0 and wherever
+    ``starts[..., t]`` (an episode's first step)."""
+    d = torch.zeros_like(x)
+    d[..., 1:, :] = x[..., 1:, :] - x[..., :-1, :]
+    if starts is not None:
+        d = d.masked_fill(starts.unsqueeze(-1), 0.0)
+    return d
 
 
 class TimeDelay(nn.Module):
