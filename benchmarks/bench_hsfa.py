@@ -35,10 +35,10 @@ beside MDP 3.6's hinet network of the same plan on the same Pong frames.
 
 OMP_WAIT_POLICY defaults to PASSIVE (see bench_layers.py), THP_MEM_ALLOC_ENABLE to 1 (see
 train.py). For the forward speed, run it as train.py runs, under libgomp's default policy
-(spin a while, then sleep): ``OMP_WAIT_POLICY= python benchmarks/bench_hsfa.py ...`` (an
-empty value is the default), or with ``ACTIVE``. A forward is hundreds of short parallel
-ops, and a sleeping (PASSIVE) OpenMP thread wakes too late for each of them: PASSIVE
-halves the 2-thread speed on this machine (docs/results.md).
+(spin a while, then sleep): ``OMP_WAIT_POLICY=default python benchmarks/bench_hsfa.py
+...`` (the script then leaves the variable unset), or with ``ACTIVE``. A forward is
+hundreds of short parallel ops, and a sleeping (PASSIVE) OpenMP thread wakes too late
+for each of them: PASSIVE halves the 2-thread speed on this machine (docs/results.md).
 """
 
 from __future__ import annotations
@@ -55,7 +55,11 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict
 from pathlib import Path
 
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before torch starts OpenMP
+# before torch starts OpenMP; "default": libgomp's own policy, as train.py runs
+if os.environ.get("OMP_WAIT_POLICY", "").lower() == "default":
+    del os.environ["OMP_WAIT_POLICY"]
+else:
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 os.environ.setdefault("THP_MEM_ALLOC_ENABLE", "1")  # huge pages, as train.py (see there)
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # bench_layers, _mdp
@@ -224,8 +228,9 @@ def best_corr(y: torch.Tensor, force: torch.Tensor) -> list[float]:
 def compare(args: argparse.Namespace, device: torch.device) -> tuple[list[list[str]], str]:
     """Table rows (quantity, ours, MDP, ratio) of the MDP comparison, and the plan said."""
     size = args.compare_size
-    train = pong(size, args.envs, args.envs * args.steps, "collect", aim_prob=args.aim_prob)
-    test = pong(size, args.envs, args.envs * args.test_steps, "analysis", aim_prob=args.aim_prob)
+    walk = {"seed": args.seed, "aim_prob": args.aim_prob}
+    train = pong(size, args.envs, args.envs * args.steps, "collect", **walk)
+    test = pong(size, args.envs, args.envs * args.test_steps, "analysis", **walk)
     plan = hsfa_plan((size, size), **SETTINGS)
     if DEFAULTS["degree"] != 2:
         raise SystemExit("MDP's QuadraticExpansionNode is degree 2 only")
@@ -291,6 +296,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument(
         "--aim-prob", type=float, default=None, help="the walk's task.walk.aim_prob (comparison)"
     )
+    p.add_argument("--seed", type=int, default=0, help="the comparison's walk seed (train.py's)")
     p.add_argument("--mdp-python", default=None, help="an interpreter with MDP 3.6")
     p.add_argument("--mdp-repeats", type=int, default=3, help="MDP forward timings (median)")
     args = p.parse_args(argv)
@@ -298,7 +304,8 @@ def main(argv: list[str] | None = None) -> None:
     device = torch.device(args.device)
     load = Path("/proc/loadavg").read_text().split()[0] if Path("/proc/loadavg").exists() else "?"
     print(
-        f"load={load} OMP_WAIT_POLICY={os.environ['OMP_WAIT_POLICY']} device={device} "
+        f"load={load} OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY', 'default')} "
+        f"device={device} "
         f"threads={torch.get_num_threads()} "
         f"settings={SETTINGS} defaults={DEFAULTS} plan features={LEVEL_FEATURES}"
     )

@@ -16,6 +16,12 @@ from torch_sfa.layers.temporal import FirstFeatures
 from .conftest import compose_cfg
 
 PRESETS = ("beyond_cartpole", "beyond_pong_hard", "beyond_pong_easy")
+#: the temporal policy input each preset appends: features.deltas or features.velocities
+PRESET_INPUT = {
+    "beyond_cartpole": Difference,
+    "beyond_pong_hard": DifferenceSFA,
+    "beyond_pong_easy": Difference,
+}
 
 
 def validate(*overrides: str):
@@ -36,8 +42,10 @@ def test_beyond_presets_compose_and_build_with_their_baseline(preset, baseline):
         assert exp.features.name == "driving_force" and exp.features.source == "driving_force"
     else:
         assert exp.features.source == "frames" and exp.features.name == "sfa"
-    assert exp.features.deltas  # the baseline sees the state's differences too
-    assert isinstance(exp.features.stack(0)[-1], Difference)
+    # the baseline sees the state's differences, or their slow features, too
+    last = exp.features.stack(0)[-1]
+    assert isinstance(last, PRESET_INPUT[preset])
+    assert exp.features.deltas == isinstance(last, Difference)
 
 
 def test_temporal_sfa_places_the_layer():
