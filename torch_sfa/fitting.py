@@ -240,8 +240,8 @@ def _fit_in_memory(
     layers: list[nn.Module], fittable: list[int], chunks: list[Chunk], done: Any
 ) -> None:
     last = fittable[-1] if fittable else -1
-    # the data itself (the caller holds it, so this list costs no memory) for the layers
-    # fitted on clean inputs
+    # the chunks as they entered fit (the caller's data, unless fit converted it), for the
+    # layers fitted on clean inputs: their prefix runs on them again, the noise off
     originals = list(chunks) if any(clean_input(layers[i]) for i in fittable) else []
     for i, m in enumerate(layers[: last + 1]):
         if i in fittable and clean_input(m):

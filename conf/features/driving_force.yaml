@@ -10,5 +10,5 @@ select: first
 standardize: true
 rl_noise_std: 0.0
 deltas: false         # true: the policy also sees y_t - y_(t-1) of its k features (2k inputs)
-velocities: 0         # n > 0: the policy also sees the n slowest features of the stack outputs' time differences
+velocities: 0         # n > 0: the policy also sees n slow features of the outputs' time differences
 stack: null

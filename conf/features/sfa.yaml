@@ -11,7 +11,7 @@ select: slowest       # slowest: the k with the smallest eta | first: the first 
 standardize: true     # zero mean, unit variance on the collected data (SFA outputs are already)
 rl_noise_std: 0.0     # Gaussian noise added to the standardized features during RL
 deltas: false         # true: the policy also sees y_t - y_(t-1) of its k features (2k inputs)
-velocities: 0         # n > 0: the policy also sees the n slowest features of the stack outputs' time differences
+velocities: 0         # n > 0: the policy also sees n slow features of the outputs' time differences
 stack:                # built by calling _target_ with the other keys (null values: the default)
   _target_: torch_sfa.stacks.sfa_stack
   layers: 5

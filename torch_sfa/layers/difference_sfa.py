@@ -43,8 +43,7 @@ class DifferenceSFA(OneStepDifference, SFA):
 
     #: `torch_sfa.fit` fits it on the features as served: the thesis noise before it off.
     #: The noise regularises the stack's own layers, but its independent draws per frame
-    #: make the time differences of noisy outputs mostly noise (on Pong 10x10 the ball's
-    #: direction fell from 0.82 / 0.83 to 0.80 / 0.68, docs/results.md).
+    #: make the time differences of noisy outputs mostly noise (docs/results.md).
     fit_on_clean_input = True
 
     def __init__(
