@@ -36,7 +36,7 @@ def _velocity_sfa() -> torch.nn.Module:
 
 
 @pytest.mark.parametrize("kind", ["deltas", "velocities"])
-def test_policy_features_with_deltas_match_the_sequence_forward(kind):
+def test_policy_features_with_temporal_inputs_match_the_sequence_forward(kind):
     lengths = torch.tensor([3, 7, 5, 7])
     env = TinyEnv(lengths, torch.tensor([0.1, -0.5, 0.3, 0.9]))
     if kind == "deltas":
