@@ -131,6 +131,26 @@ def test_large_means_stay_precise_in_float32(frames):
         assert float((ours.double() - exact).abs().max()) < 1e-3 * float(exact.abs().max())
 
 
+def test_means_subtracted_from_the_monomials_give_the_same_result(frames, monkeypatch):
+    """Where folding the second SFA's per-field means into a bias is unsafe in float32,
+    they are subtracted from the block's monomials: the same outputs as the layers one by
+    one (float64 always folds)."""
+    stack = fitted(frames)
+    levels = levels_of(stack)
+    calls = []
+
+    def unsafe(mean, projection):
+        calls.append(1)
+        return False
+
+    monkeypatch.setattr(field_levels, "fold_is_safe", unsafe)
+    with torch.no_grad():
+        ours = run_levels(levels, frames)
+        exact = by_layer(stack, levels[-1].end, frames.double()).float()
+    assert len(calls) == len(levels)  # each level took the subtraction
+    torch.testing.assert_close(ours, exact, rtol=1e-3, atol=1e-3)
+
+
 def test_monomials_along_any_dim_match_the_expansion():
     x = torch.randn(5, 4, 3, 2, dtype=torch.float64)  # (N, n, H, W): features at dim 1
     for degree in (2, 3):
