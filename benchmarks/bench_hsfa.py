@@ -305,8 +305,7 @@ def main(argv: list[str] | None = None) -> None:
     load = Path("/proc/loadavg").read_text().split()[0] if Path("/proc/loadavg").exists() else "?"
     print(
         f"load={load} OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY', 'default')} "
-        f"device={device} "
-        f"threads={torch.get_num_threads()} "
+        f"device={device} threads={torch.get_num_threads()} "
         f"settings={SETTINGS} defaults={DEFAULTS} plan features={LEVEL_FEATURES}"
     )
     if args.sizes:

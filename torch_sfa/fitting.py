@@ -244,12 +244,12 @@ def _fit_in_memory(
     # layers fitted on clean inputs: their prefix runs on them again, the noise off
     originals = list(chunks) if any(clean_input(layers[i]) for i in fittable) else []
     for i, m in enumerate(layers[: last + 1]):
-        if i in fittable and clean_input(m):
-            with _regularisers_off(layers[:i]):
-                _fit_layer(m, (run_layers(layers[:i], x, s) for x, s in originals))
-            done(i, m)
-        elif i in fittable:
-            _fit_layer(m, chunks)
+        if i in fittable:
+            if clean_input(m):
+                with _regularisers_off(layers[:i]):
+                    _fit_layer(m, (run_layers(layers[:i], x, s) for x, s in originals))
+            else:
+                _fit_layer(m, chunks)
             done(i, m)
         if i < last:
             for j, (x, s) in enumerate(chunks):
@@ -269,29 +269,24 @@ def _fit_stream(
     chunks_per_pass = 0
     for pos, i in enumerate(fittable):
         m = layers[i]
-        if clean_input(m):  # a pass of its own, the regularisers before it off
-            with _regularisers_off(layers[:i]):
-                counted = _counting(fresh(layers[:i]))
-                _fit_layer(m, counted)
-            chunks_per_pass = counted.count
-            done(i, m)
-            continue
-        chunks = fresh(layers[:i])
-        first = next(chunks, None)  # its size decides whether this pass is kept
-        chunks = chain([] if first is None else [first], chunks)
-        if (
-            cache_bytes > 0
-            and chunks_per_pass
-            and first is not None
-            and not any(clean_input(layers[j]) for j in fittable[pos:])
-            and first[0].numel() * first[0].element_size() * chunks_per_pass <= cache_bytes
-        ):
-            kept = list(chunks)
-            rest = [j - i for j in fittable[pos:]]
-            _fit_in_memory(layers[i:], rest, kept, lambda j, m, i=i: done(j + i, m))
-            return
-        counted = _counting(chunks)
-        _fit_layer(m, counted)
+        # a layer fitted on clean inputs: its pass runs with the regularisers before it off
+        with _regularisers_off(layers[:i] if clean_input(m) else []):
+            chunks = fresh(layers[:i])
+            first = next(chunks, None)  # its size decides whether this pass is kept
+            chunks = chain([] if first is None else [first], chunks)
+            if (
+                cache_bytes > 0
+                and chunks_per_pass
+                and first is not None
+                and not any(clean_input(layers[j]) for j in fittable[pos:])
+                and first[0].numel() * first[0].element_size() * chunks_per_pass <= cache_bytes
+            ):
+                kept = list(chunks)
+                rest = [j - i for j in fittable[pos:]]
+                _fit_in_memory(layers[i:], rest, kept, lambda j, m, i=i: done(j + i, m))
+                return
+            counted = _counting(chunks)
+            _fit_layer(m, counted)
         chunks_per_pass = counted.count
         done(i, m)
 

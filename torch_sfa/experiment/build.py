@@ -253,16 +253,12 @@ def _with_deltas(stack: Callable[[int], nn.Module] | None, k: int | str) -> Any:
     from torch_sfa.layers import Difference
     from torch_sfa.layers.temporal import FirstFeatures
 
-    if k == "auto":
-        why = "needs features.k an integer or all: the k columns are chosen before the analysis"
-        raise ConfigError("features.deltas", True, why)
+    _require_chosen_k("features.deltas", True, k)
 
-    def with_deltas(s: int) -> nn.Module:
-        mods = [] if stack is None else [stack(s)]
-        mods += [FirstFeatures(k)] if isinstance(k, int) else []
-        return nn.Sequential(*mods, Difference("both"))
+    def tail() -> list[nn.Module]:
+        return [*([FirstFeatures(k)] if isinstance(k, int) else []), Difference("both")]
 
-    return with_deltas
+    return _with_tail(stack, tail)
 
 
 def _with_velocities(stack: Callable[[int], nn.Module] | None, k: int | str, n: int) -> Any:
@@ -272,16 +268,28 @@ def _with_velocities(stack: Callable[[int], nn.Module] | None, k: int | str, n: 
     outputs, standardized like any output."""
     from torch_sfa.layers import DifferenceSFA
 
+    _require_chosen_k("features.velocities", n, k)
+    keep = k if isinstance(k, int) else None
+    return _with_tail(stack, lambda: [DifferenceSFA(n, keep=keep)])
+
+
+def _require_chosen_k(key: str, value: Any, k: int | str) -> None:
+    """A temporal policy input (``key``) reads the stack's first k columns, so k must be
+    known before the analysis: an integer or all, not auto."""
     if k == "auto":
         why = "needs features.k an integer or all: the k columns are chosen before the analysis"
-        raise ConfigError("features.velocities", n, why)
-    keep = k if isinstance(k, int) else None
+        raise ConfigError(key, value, why)
 
-    def with_velocities(s: int) -> nn.Module:
-        mods = [] if stack is None else [stack(s)]
-        return nn.Sequential(*mods, DifferenceSFA(n, keep=keep))
 
-    return with_velocities
+def _with_tail(
+    stack: Callable[[int], nn.Module] | None, tail: Callable[[], list[nn.Module]]
+) -> Any:
+    """The stack factory followed by fresh ``tail()`` layers (no stack: the tail alone)."""
+
+    def with_tail(s: int) -> nn.Module:
+        return nn.Sequential(*([] if stack is None else [stack(s)]), *tail())
+
+    return with_tail
 
 
 def _with_image_shape(factory: Any, source: str, frame_shape: tuple[int, ...] | None) -> Any:
