@@ -31,7 +31,10 @@ beside MDP 3.6's hinet network of the same plan on the same Pong frames.
    first (`switchboard_check`). Printed: fit seconds, forward frames/s on
    the held-out frames and the best |corr| of the 8 slowest outputs with ball_x, ball_y and
    paddle_y on them, both sides, measured in one run. Without ``--mdp-python`` only our
-   column is printed.
+   column is printed. ``--levels`` also fits `pooled_stack` (MDP's ``CloneLayer``
+   algorithm in our layers) and prints it against MDP level by level: the same-column
+   |corr| of each level's held-out outputs and the largest difference of each SFA layer's
+   training delta values (`level_rows`).
 
 OMP_WAIT_POLICY defaults to PASSIVE (see bench_layers.py), THP_MEM_ALLOC_ENABLE to 1 (see
 train.py). For the forward speed, run it as train.py runs, under libgomp's default policy
@@ -56,7 +59,8 @@ from dataclasses import asdict
 from pathlib import Path
 
 # before torch starts OpenMP; "default": libgomp's own policy, as train.py runs
-if os.environ.get("OMP_WAIT_POLICY", "").lower() == "default":
+LIBGOMP_DEFAULT = os.environ.get("OMP_WAIT_POLICY", "").lower() == "default"
+if LIBGOMP_DEFAULT:
     del os.environ["OMP_WAIT_POLICY"]
 else:
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
@@ -73,8 +77,12 @@ from hydra import compose, initialize_config_dir  # noqa: E402
 import torch_sfa as ts  # noqa: E402
 from torch_sfa.experiment import build  # noqa: E402
 from torch_sfa.experiment.sfa_phase import Data, experiment_walk_data  # noqa: E402
-from torch_sfa.hsfa import LEVEL_FEATURES, hsfa_plan  # noqa: E402
+from torch_sfa.hsfa import LEVEL_FEATURES, HsfaLevel, hsfa_plan  # noqa: E402
+from torch_sfa.layers import FieldSFA, JoinFields  # noqa: E402
 from torch_sfa.layers.fields import Switchboard  # noqa: E402
+
+if LIBGOMP_DEFAULT:  # bench_layers sets PASSIVE when unset; torch's OpenMP has read it already
+    os.environ.pop("OMP_WAIT_POLICY", None)  # so the header and the MDP child say "default"
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 #: hsfa settings whose fields tile the grid exactly (MDP's switchboard needs it) at 100x100
@@ -214,8 +222,76 @@ for _ in range(cfg["repeats"]):
     y = flow.execute(test)
     times.append(time.perf_counter() - t0)
 np.save(folder + "/out.npy", y)
-print(json.dumps({"fit": fit, "forward": sorted(times)[len(times) // 2], "single": single}))
+deltas, level = [], 0  # --levels: each level's held-out outputs, each SFANode's deltas
+if cfg["levels_out"]:
+    y = test
+    for node in nodes:
+        y = node.execute(y)
+        inner = node.node._flow if isinstance(node, mdp.hinet.CloneLayer) else [node]
+        deltas += [n.d.tolist() for n in inner if isinstance(n, mdp.nodes.SFANode)]
+        if isinstance(node, mdp.hinet.CloneLayer):
+            np.save(folder + f"/level{level}.npy", y)
+            level += 1
+stats = {"fit": fit, "forward": sorted(times)[len(times) // 2], "single": single}
+print(json.dumps({**stats, "deltas": deltas}))
 """
+
+
+def pooled_stack(size: int, device: torch.device) -> torch.nn.Sequential:
+    """`stack` with MDP's ``CloneLayer`` algorithm in the fields: a plain `SFA` (one mean
+    and covariance pooled over all positions, float64 products) in place of every
+    `FieldSFA` (whose per-field means are our design, see its docstring)."""
+    model = stack(size, device)
+    for i, layer in enumerate(model):
+        if isinstance(layer, FieldSFA):
+            model[i] = ts.SFA(layer.out_features, clip=True, matmul_dtype=torch.float64)
+    return model
+
+
+def level_outputs(model: torch.nn.Sequential, x: torch.Tensor) -> list[torch.Tensor]:
+    """The held-out outputs (N, dims) on the CPU after every `JoinFields` (one per level)."""
+    cuts = [i + 1 for i, layer in enumerate(model) if isinstance(layer, JoinFields)]
+    with torch.inference_mode():
+        return [model[:c](x).cpu() for c in cuts]
+
+
+def same_columns(a: np.ndarray, b: torch.Tensor) -> np.ndarray:
+    """|corr| of each column of a with the same column of b (constant columns: 0)."""
+    a64, b64 = torch.from_numpy(a).double(), b.double()
+    a64, b64 = a64 - a64.mean(0), b64 - b64.mean(0)
+    den = (a64.norm(dim=0) * b64.norm(dim=0)).clamp_min(1e-300)
+    return ((a64 * b64).sum(0) / den).abs().numpy()
+
+
+def delta_gaps(ours: Sequence[torch.Tensor], theirs: Sequence[torch.Tensor]) -> list[float]:
+    """Largest |difference| of the delta values, layer by layer (over the outputs both have)."""
+    gaps = []
+    for a, b in zip(ours, theirs, strict=True):
+        k = min(len(a), len(b))
+        gaps.append(float((a[:k].double() - b[:k].double()).abs().max()))
+    return gaps
+
+
+def level_rows(
+    plan: Sequence[HsfaLevel], ours: list[torch.Tensor], deltas: list[torch.Tensor], res: dict
+) -> list[list[str]]:
+    """Rows (level, outputs, median and share > 0.99 of the same-column |corr|, largest
+    delta difference per SFA layer) of our pooled network against MDP's, level by level."""
+    theirs = [torch.tensor(d) for d in res["deltas"]]
+    rows = []
+    for i, (lv, y) in enumerate(zip(plan, ours, strict=True)):
+        c = same_columns(res["levels"][i], y)
+        gaps = delta_gaps(deltas[2 * i : 2 * i + 2], theirs[2 * i : 2 * i + 2])  # reduce, out
+        grids = f"{'x'.join(map(str, lv.in_grid))} -> {'x'.join(map(str, lv.out_grid))}"
+        cells = [f"{np.median(c):.4f}", f"{(c > 0.99).mean():.1%}", _gaps(gaps)]
+        rows.append([f"{i + 1}: {grids}", str(y.shape[-1]), *cells])
+    top = delta_gaps(deltas[2 * len(plan) :], theirs[2 * len(plan) :])
+    rows.append(["top", "", "", "", _gaps(top)])
+    return rows
+
+
+def _gaps(gaps: list[float]) -> str:
+    return ", ".join(f"{g:.1e}" for g in gaps)
 
 
 def best_corr(y: torch.Tensor, force: torch.Tensor) -> list[float]:
@@ -225,8 +301,11 @@ def best_corr(y: torch.Tensor, force: torch.Tensor) -> list[float]:
     return [abs(float(corr[names.index(f)])) for f in FORCES]
 
 
-def compare(args: argparse.Namespace, device: torch.device) -> tuple[list[list[str]], str]:
-    """Table rows (quantity, ours, MDP, ratio) of the MDP comparison, and the plan said."""
+def compare(
+    args: argparse.Namespace, device: torch.device
+) -> tuple[list[list[str]], str, list[list[str]]]:
+    """Table rows (quantity, ours, MDP, ratio) of the MDP comparison, the plan said, and
+    with ``--levels`` the rows of `level_rows` and of our pooled network's correlations."""
     size = args.compare_size
     walk = {"seed": args.seed, "aim_prob": args.aim_prob}
     train = pong(size, args.envs, args.envs * args.steps, "collect", **walk)
@@ -248,6 +327,14 @@ def compare(args: argparse.Namespace, device: torch.device) -> tuple[list[list[s
         ours_corr = best_corr(model(xt.to(device)).cpu(), force)
     said = " -> ".join(f"{lv.in_grid[0]}" for lv in plan) + f" -> {plan[-1].out_grid[0]}"
     cells = [[f"{t_fit:.2f}"], [f"{fps:,.0f}"], *[[f"{c:.3f}"] for c in ours_corr]]
+    levels: list[list[str]] = []
+    if args.levels and args.mdp_python:
+        pooled = ts.fit(pooled_stack(size, device), x, episode_starts=starts)
+        pooled_levels = level_outputs(pooled, xt.to(device))
+        with torch.inference_mode():
+            pooled_corr = best_corr(pooled(xt.to(device)).cpu(), force)
+        pooled_deltas = [layer.delta.cpu() for layer in pooled if isinstance(layer, ts.SFA)]
+        del pooled
     if args.mdp_python:
         cfg = {
             "levels": [asdict(lv) for lv in plan],
@@ -257,10 +344,12 @@ def compare(args: argparse.Namespace, device: torch.device) -> tuple[list[list[s
             "top_layers": DEFAULTS["top_layers"],
             "cutoff": DEFAULTS["cutoff"],
             "repeats": args.mdp_repeats,
+            "levels_out": bool(args.levels),
         }
         del x, model  # memory for MDP
         inputs = {"train": train.inputs.numpy(), "starts": train.starts.numpy(), "test": xt.numpy()}
-        out, arrays = run_mdp(args.mdp_python, MDP_SCRIPT, inputs, [json.dumps(cfg)], ["out"])
+        names = ["out"] + [f"level{i}" for i in range(len(plan))] * bool(args.levels)
+        out, arrays = run_mdp(args.mdp_python, MDP_SCRIPT, inputs, [json.dumps(cfg)], names)
         res = json.loads(out.strip().splitlines()[-1])
         mdp_fps = len(xt) / res["forward"]
         mdp_corr = best_corr(torch.from_numpy(arrays["out"]), force)
@@ -271,8 +360,15 @@ def compare(args: argparse.Namespace, device: torch.device) -> tuple[list[list[s
         mdp_cells = [f"{res['fit']:.2f}", f"{mdp_fps:,.0f}", *[f"{c:.3f}" for c in mdp_corr]]
         for row, m, r in zip(cells, mdp_cells, ratios, strict=True):
             row += [m, f"{r:.2f}"]
+        if args.levels:
+            res["levels"] = [arrays[f"level{i}"] for i in range(len(plan))]
+            levels = level_rows(plan, pooled_levels, pooled_deltas, res)
+            corr = " / ".join(f"{c:.4f}" for c in pooled_corr)
+            levels.append(["best abs corr (8 slowest), ours pooled", "", corr, "", ""])
+            corr = " / ".join(f"{c:.4f}" for c in mdp_corr)
+            levels.append(["best abs corr (8 slowest), MDP", "", corr, "", ""])
     names = ["fit s", "forward frames/s", *[f"best abs corr {f} (8 slowest)" for f in FORCES]]
-    return [[n, *c] for n, c in zip(names, cells, strict=True)], said
+    return [[n, *c] for n, c in zip(names, cells, strict=True)], said, levels
 
 
 def table(head: Sequence[str], rows: list[list[str]]) -> str:
@@ -299,6 +395,11 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--seed", type=int, default=0, help="the comparison's walk seed (train.py's)")
     p.add_argument("--mdp-python", default=None, help="an interpreter with MDP 3.6")
     p.add_argument("--mdp-repeats", type=int, default=3, help="MDP forward timings (median)")
+    p.add_argument(
+        "--levels",
+        action="store_true",
+        help="with --mdp-python: also fit our pooled network and compare it level by level",
+    )
     args = p.parse_args(argv)
     args.sizes = [int(s) for s in args.sizes.split(",") if s]
     device = torch.device(args.device)
@@ -317,7 +418,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.compare_size:
         if args.mdp_python:
             print(f"\nswitchboards: {switchboard_check(args.mdp_python)}")
-        rows, said = compare(args, device)
+        rows, said, levels = compare(args, device)
         head = ["Pong", "torch_sfa"] + (["MDP 3.6", "ratio"] if args.mdp_python else [])
         print(
             f"\n{args.compare_size}x{args.compare_size} Pong, grid {said}, {args.envs} x "
@@ -325,6 +426,15 @@ def main(argv: list[str] | None = None) -> None:
             f"(ratio: MDP/ours for seconds, ours/MDP otherwise):"
         )
         print(table(head, rows))
+        if levels:
+            print(
+                "\nlevel by level, our pooled network (MDP's CloneLayer algorithm) against "
+                "MDP's on the held-out frames (same-column |corr| of each level's outputs; "
+                "largest |difference| of the training delta values, per SFA layer: reduce, "
+                "out; the top's layers):"
+            )
+            head = ["level", "outputs", "median \\|corr\\|", "share > 0.99", "delta gap"]
+            print(table(head, levels))
 
 
 if __name__ == "__main__":

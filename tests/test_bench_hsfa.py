@@ -41,3 +41,17 @@ def test_bench_hsfa_prints_its_tables(capsys, threads):
 @pytest.mark.skipif(not MDP_PYTHON.exists(), reason="no MDP 3.6 venv at /tmp/mdp-venv")
 def test_mdp_switchboard_cuts_our_fields():
     assert _bench().switchboard_check(str(MDP_PYTHON)).startswith("same 6 fields of 30 values")
+
+
+@pytest.mark.skipif(not MDP_PYTHON.exists(), reason="no MDP 3.6 venv at /tmp/mdp-venv")
+def test_levels_compare_our_pooled_network_with_mdps(capsys, threads):
+    """--levels: our pooled network is MDP's algorithm, so its first SFA (a linear SFA on
+    the same pooled fields of the same frames) has MDP's delta values."""
+    args = ["--sizes", "", "--threads", "1", "--compare-size", "20", "--envs", "4"]
+    args += ["--steps", "200", "--test-steps", "50", "--levels", "--mdp-python", str(MDP_PYTHON)]
+    _bench().main(args)
+    out = capsys.readouterr().out
+    level = next(line for line in out.splitlines() if line.startswith("| 1: 20x20x1 -> 3x3x16 |"))
+    reduce_gap = float(level.split("|")[5].split(",")[0])
+    assert reduce_gap < 1e-4
+    assert "| top |" in out and "ours pooled |" in out and "MDP |" in out
