@@ -329,7 +329,7 @@ def compare(
     cells = [[f"{t_fit:.2f}"], [f"{fps:,.0f}"], *[[f"{c:.3f}"] for c in ours_corr]]
     levels: list[list[str]] = []
     if args.levels and args.mdp_python:
-        pooled = ts.fit(pooled_stack(size, device), x, episode_starts=starts)
+        pooled = ts.fit(pooled_stack(size, device), x, episode_starts=starts).eval()
         pooled_levels = level_outputs(pooled, xt.to(device))
         with torch.inference_mode():
             pooled_corr = best_corr(pooled(xt.to(device)).cpu(), force)
@@ -401,6 +401,8 @@ def main(argv: list[str] | None = None) -> None:
         help="with --mdp-python: also fit our pooled network and compare it level by level",
     )
     args = p.parse_args(argv)
+    if args.levels and not (args.mdp_python and args.compare_size):
+        p.error("--levels compares with MDP: it needs --mdp-python and a --compare-size")
     args.sizes = [int(s) for s in args.sizes.split(",") if s]
     device = torch.device(args.device)
     load = Path("/proc/loadavg").read_text().split()[0] if Path("/proc/loadavg").exists() else "?"

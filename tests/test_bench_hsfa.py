@@ -55,3 +55,9 @@ def test_levels_compare_our_pooled_network_with_mdps(capsys, threads):
     reduce_gap = float(level.split("|")[5].split(",")[0])
     assert reduce_gap < 1e-4
     assert "| top |" in out and "ours pooled |" in out and "MDP |" in out
+
+
+def test_levels_without_mdp_is_refused(capsys):
+    with pytest.raises(SystemExit):
+        _bench().main(["--sizes", "", "--levels"])
+    assert "--levels compares with MDP" in capsys.readouterr().err
