@@ -78,7 +78,7 @@ import torch_sfa as ts  # noqa: E402
 from torch_sfa.experiment import build  # noqa: E402
 from torch_sfa.experiment.sfa_phase import Data, experiment_walk_data  # noqa: E402
 from torch_sfa.hsfa import LEVEL_FEATURES, HsfaLevel, hsfa_plan  # noqa: E402
-from torch_sfa.layers import FieldSFA, JoinFields  # noqa: E402
+from torch_sfa.layers import JoinFields  # noqa: E402
 from torch_sfa.layers.fields import Switchboard  # noqa: E402
 
 if LIBGOMP_DEFAULT:  # bench_layers sets PASSIVE when unset; torch's OpenMP has read it already
@@ -238,14 +238,12 @@ print(json.dumps({**stats, "deltas": deltas}))
 
 
 def pooled_stack(size: int, device: torch.device) -> torch.nn.Sequential:
-    """`stack` with MDP's ``CloneLayer`` algorithm in the fields: a plain `SFA` (one mean
-    and covariance pooled over all positions, float64 products) in place of every
-    `FieldSFA` (whose per-field means are our design, see its docstring)."""
-    model = stack(size, device)
-    for i, layer in enumerate(model):
-        if isinstance(layer, FieldSFA):
-            model[i] = ts.SFA(layer.out_features, clip=True, matmul_dtype=torch.float64)
-    return model
+    """`stack` with MDP's ``CloneLayer`` algorithm in the fields (``pooled=True``: a plain
+    `SFA`, one mean and covariance pooled over all positions, float64 products, in place
+    of every `FieldSFA`, whose per-field means are our design, see its docstring)."""
+    return ts.hsfa_stack((size, size), seed=0, pooled=True, matmul_dtype="float64", **SETTINGS).to(
+        device
+    )
 
 
 def level_outputs(model: torch.nn.Sequential, x: torch.Tensor) -> list[torch.Tensor]:

@@ -84,9 +84,25 @@ def test_separate_weights_and_time_frames():
     assert ts.fit(tf, pair)(pair).shape == (8, 149, 32)
 
 
+def test_pooled_fields_are_plain_sfas_on_the_pooled_fields():
+    """pooled=True: MDP's CloneLayer network; its first field SFA is an SFA fitted on the
+    switchboard's fields taken as independent sequences (their statistics pooled)."""
+    data = small_pong(12, frames=1200)
+    stack = ts.hsfa_stack((12, 12), seed=0, field=6, stride=3, pooled=True, matmul_dtype="float64")
+    assert not any(isinstance(m, ts.FieldSFA) for m in stack)
+    ts.fit(stack, data.frames.double(), episode_starts=data.episode_starts)
+    fields = stack[1](data.frames.double())  # (B, P, T, 36)
+    starts = data.episode_starts[:, None].expand(-1, fields.shape[1], -1)
+    ref = ts.fit(ts.SFA(stack[2].out_features, clip=True), fields, episode_starts=starts)
+    torch.testing.assert_close(stack[2].projection, ref.projection)
+    torch.testing.assert_close(stack[2].delta, ref.delta)
+
+
 @pytest.mark.parametrize(
     ("kwargs", "name"),
     [
+        ({"pooled": True, "shared": False}, "pooled"),
+        ({"pooled": 1}, "pooled"),
         ({"features": [[8]]}, "features"),
         ({"features": []}, "features"),
         ({"field": 0}, "field"),

@@ -192,6 +192,7 @@ def hsfa_stack(
     top_noise_std: float | None = None,
     cutoff: float | None = 4.0,
     shared: bool = True,
+    pooled: bool = False,
     channels_first: bool = False,
     matmul_dtype: str = "float32",
 ) -> HierarchicalSFA:
@@ -218,7 +219,10 @@ def hsfa_stack(
     ball x at 50x50 of the settings tried (docs/results.md), and a streamed fit would draw
     the noise again on every pass. Every SFA keeps at most its count (``clip=True``).
     The field SFAs are `FieldSFA` with per-field means and one projection
-    (``shared=True``) or separate weights per field (``shared=False``). ``matmul_dtype``
+    (``shared=True``) or separate weights per field (``shared=False``); ``pooled=True``
+    puts a plain `SFA` in every field instead, one mean and covariance pooled over all
+    positions: MDP's ``CloneLayer`` network, for comparisons with MDP's hinet (it learns
+    position codes, see `FieldSFA`). ``matmul_dtype``
     is the dtype of the field SFAs' chunk products ("float32": about half the fit time);
     the top's SFAs use float64 (their inputs are small, and their rank decisions on
     560 quadratic terms need it).
@@ -241,6 +245,7 @@ def hsfa_stack(
         top_noise_std: noise in the top; None: ``noise_std``.
         cutoff: the clip in standard deviations; None or inf: no clip.
         shared: one projection for all fields of a level (else one per field).
+        pooled: plain pooled `SFA`s in the fields (MDP's ``CloneLayer``); needs ``shared``.
         channels_first: the frames are ``(C, H, W)`` flattened.
         matmul_dtype: ``"float32"`` or ``"float64"``, the field SFAs' chunk products.
 
@@ -278,6 +283,10 @@ def hsfa_stack(
         else check_nonnegative(owner, "top_noise_std", top_noise_std)
     )
     dtype = check_matmul_dtype(owner, "matmul_dtype", matmul_dtype)
+    if not isinstance(pooled, bool):
+        raise ArgumentError(owner, "pooled", pooled, "must be a bool")
+    if pooled and not shared:
+        raise ArgumentError(owner, "pooled", pooled, "pools the fields' statistics: needs shared")
     shape = tuple(image_shape)
     if channels_first:
         if len(shape) != 3:
@@ -299,6 +308,8 @@ def hsfa_stack(
         return Noise(std, relative="feature", seed=None if seed is None else seed + i)
 
     def sfa(k: int, fields: bool = True) -> nn.Module:
+        if fields and pooled:  # one mean and covariance over all positions (CloneLayer)
+            return SFA(k, clip=True, matmul_dtype=dtype)
         if fields:  # per-field means; one projection (shared) or one per field
             return FieldSFA(k, clip=True, matmul_dtype=dtype, shared=shared)
         return SFA(k, clip=True, matmul_dtype=torch.float64)  # the top: small, exact
