@@ -60,7 +60,9 @@ class FieldSFA(SFA):
     direction that only tells the positions apart (a wall in some fields, background in
     others: constant in time, different between fields) has variance but no temporal
     change, and comes out as the slowest feature; deep hierarchies then pass position
-    codes instead of the scene (seen at 200x200 Pong: every correlation below 0.03).
+    codes instead of the scene (seen at 200x200 Pong with 10-pixel fields and no clip:
+    every correlation below 0.03; `hsfa_stack`'s scaled fields and clip avoid it, see
+    docs/results.md).
 
     Takes SFA's arguments and ``shared``. Buffers: ``mean`` (P, D), ``projection``
     (P, D, K) (shared: (D, K)), ``delta`` (P, K) ascending per field (shared: (K,)),
