@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import argparse
 import inspect
+import itertools
 import json
 import math
 import os
@@ -247,10 +248,15 @@ def pooled_stack(size: int, device: torch.device) -> torch.nn.Sequential:
 
 
 def level_outputs(model: torch.nn.Sequential, x: torch.Tensor) -> list[torch.Tensor]:
-    """The held-out outputs (N, dims) on the CPU after every `JoinFields` (one per level)."""
+    """The outputs (N, dims) on the CPU after every `JoinFields` (one per level), then the
+    network's own output: one forward, each part run on the part before it."""
     cuts = [i + 1 for i, layer in enumerate(model) if isinstance(layer, JoinFields)]
+    outs = []
     with torch.inference_mode():
-        return [model[:c](x).cpu() for c in cuts]
+        for a, b in itertools.pairwise([0, *cuts, len(model)]):
+            x = model[a:b](x)
+            outs.append(x.cpu())
+    return outs
 
 
 def same_columns(a: np.ndarray, b: torch.Tensor) -> np.ndarray:
@@ -328,9 +334,8 @@ def compare(
     levels: list[list[str]] = []
     if args.levels and args.mdp_python:
         pooled = ts.fit(pooled_stack(size, device), x, episode_starts=starts).eval()
-        pooled_levels = level_outputs(pooled, xt.to(device))
-        with torch.inference_mode():
-            pooled_corr = best_corr(pooled(xt.to(device)).cpu(), force)
+        *pooled_levels, pooled_out = level_outputs(pooled, xt.to(device))
+        pooled_corr = best_corr(pooled_out, force)
         pooled_deltas = [layer.delta.cpu() for layer in pooled if isinstance(layer, ts.SFA)]
         del pooled
     if args.mdp_python:
