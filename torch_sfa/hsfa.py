@@ -144,10 +144,11 @@ _PER_FRAME = (Noise, Switchboard, JoinFields, ProjectionLayer, PolynomialExpansi
 
 
 class HierarchicalSFA(nn.Sequential):
-    """An nn.Sequential whose forward runs every fitted level (Switchboard, FieldSFA,
-    expansion, FieldSFA, JoinFields) in image layout, its data an (N, K, rows, cols)
-    batch from the frames to the top (`torch_sfa.layers.field_levels`: convolutions and
-    channel products, the fields never materialized). Same outputs up to float rounding;
+    """An nn.Sequential whose forward runs every fitted level (Switchboard, weight-shared
+    SFA, expansion, weight-shared SFA, JoinFields; FieldSFA(shared) or pooled SFA) in
+    image layout, its data an (N, K, rows, cols) batch from the frames to the top
+    (`torch_sfa.layers.field_levels`: convolutions and channel products, the fields never
+    materialized). Same outputs up to float rounding;
     `torch_sfa.fit` fits the layers one by one as in any nn.Sequential (so the statistics
     still see every field), and the state_dict is an nn.Sequential's.
 

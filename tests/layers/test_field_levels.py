@@ -43,11 +43,14 @@ def by_layer(stack: nn.Module, end: int, x: torch.Tensor) -> torch.Tensor:
     return nn.Sequential(*list(stack)[1:end])(x)  # no shortcuts at all
 
 
+@pytest.mark.parametrize("pooled", [False, True])
 @pytest.mark.parametrize("cutoff", [4.0, 0.5, None])
-def test_levels_equal_the_layers_one_by_one(frames, cutoff):
-    stack = fitted(frames, cutoff=cutoff)
+def test_levels_equal_the_layers_one_by_one(frames, cutoff, pooled):
+    stack = fitted(frames, cutoff=cutoff, pooled=pooled)
     levels = levels_of(stack)
     assert len(levels) == 2  # 20 -> 9 -> 4: both levels chain
+    # a pooled SFA's one mean is not one image's fields: the rest is a bias
+    assert all((lv.reduce_bias is not None) == pooled for lv in levels)
     end = levels[-1].end
     with torch.no_grad():
         x64 = frames.double()
@@ -62,8 +65,9 @@ def test_levels_equal_the_layers_one_by_one(frames, cutoff):
         torch.testing.assert_close(stack(frames), whole, rtol=1e-3, atol=1e-3)
 
 
-def test_blocks_of_frames_give_the_same_result(frames, monkeypatch):
-    stack = fitted(frames)
+@pytest.mark.parametrize("pooled", [False, True])
+def test_blocks_of_frames_give_the_same_result(frames, monkeypatch, pooled):
+    stack = fitted(frames, pooled=pooled)
     levels = levels_of(stack)
     with torch.no_grad():
         whole = run_levels(levels, frames)
@@ -71,8 +75,9 @@ def test_blocks_of_frames_give_the_same_result(frames, monkeypatch):
         torch.testing.assert_close(run_levels(levels, frames), whole, rtol=0, atol=1e-6)
 
 
-def test_levels_backpropagate_like_the_layers(frames):
-    stack = fitted(frames)
+@pytest.mark.parametrize("pooled", [False, True])
+def test_levels_backpropagate_like_the_layers(frames, pooled):
+    stack = fitted(frames, pooled=pooled)
     levels = levels_of(stack, torch.float64)
     x = frames[:2, :20].double().requires_grad_(True)
     run_levels(levels, x).square().sum().backward()
@@ -113,14 +118,24 @@ def test_which_stacks_qualify(frames):
     stack.eval()
     moved = fitted(frames)
     moved[2].mean[0, 10] += 1.0  # cell (2, 2) of field 0, also in fields 1, 9 and 10
+    levels = levels_of(moved, torch.float64)  # not one image's fields: the rest is a bias
+    assert levels and levels[0].reduce_bias is not None
+    with torch.no_grad():
+        x = frames.double()
+        torch.testing.assert_close(
+            run_levels(levels, x), by_layer(moved, levels[-1].end, x), rtol=1e-10, atol=1e-10
+        )
+    moved[2].mean[0, 10] += 1e6  # a rest too large to fold in float32
     assert levels_of(moved, torch.float64) == []
 
 
-def test_large_means_stay_precise_in_float32(frames):
+@pytest.mark.parametrize("pooled", [False, True])
+def test_large_means_stay_precise_in_float32(frames, pooled):
     """Frames in 0..255 (a camera's scale): the level centres its input by the mean image
-    instead of folding the means into a bias, so float32 keeps its precision."""
+    instead of folding the means into a bias, so float32 keeps its precision (pooled: the
+    rest of the one mean, a bias of the output's scale)."""
     big = frames * 255.0 + 1000.0
-    stack = fitted(big)
+    stack = fitted(big, pooled=pooled)
     assert not ts.layers.linalg.fold_is_safe(stack[2].mean, stack[2].projection)
     levels = levels_of(stack)
     assert levels
@@ -131,11 +146,12 @@ def test_large_means_stay_precise_in_float32(frames):
         assert float((ours.double() - exact).abs().max()) < 1e-3 * float(exact.abs().max())
 
 
-def test_means_subtracted_from_the_monomials_give_the_same_result(frames, monkeypatch):
+@pytest.mark.parametrize("pooled", [False, True])
+def test_means_subtracted_from_the_monomials_give_the_same_result(frames, monkeypatch, pooled):
     """Where folding the second SFA's per-field means into a bias is unsafe in float32,
     they are subtracted from the block's monomials: the same outputs as the layers one by
     one (float64 always folds)."""
-    stack = fitted(frames)
+    stack = fitted(frames, pooled=pooled)
     levels = levels_of(stack)
     calls = []
 

@@ -1,16 +1,18 @@
 """Whole receptive-field levels run in image layout: the fast forward of a fitted
 hierarchical SFA network (`torch_sfa.hsfa_stack`), used by `torch_sfa.fitting.run_layers`.
 
-A level is Switchboard -> FieldSFA(shared) -> [Hardtanh] -> PolynomialExpansion ->
-FieldSFA(shared) -> [Hardtanh] -> JoinFields (identity Noise layers may sit before the
-expansion; Hardtanh is a clip, MDP's CutoffNode). Layer by layer, its data changes
+A level is Switchboard -> SFA -> [Hardtanh] -> PolynomialExpansion -> SFA -> [Hardtanh]
+-> JoinFields, each SFA weight-shared over the fields: a FieldSFA(shared) with per-field
+means, or a plain pooled `SFA` with one mean for all fields (MDP's ``CloneLayer``;
+``hsfa_stack(pooled=True)``). Identity Noise layers may sit before the expansion;
+Hardtanh is a clip, MDP's CutoffNode. Layer by layer, its data changes
 layout four times (fields into the leading dims, feature-major products, rows for the
 GEMM, fields back into the features). Here a level's data stays an (N, K, rows, cols)
 image batch, channels first, from the frames to the top, with one op per layer:
 
-- Switchboard + SFA: the input minus the mean image (the per-field means are the
-  fields of one image, `mean_image`), then one strided convolution, the projections as
-  filters;
+- Switchboard + SFA: the input minus the mean image (`centring`: the image whose
+  fields are the per-field means, or as near as one image gets to a pooled mean, the rest
+  a small per-field bias), then one strided convolution, the projections as filters;
 - PolynomialExpansion: products of whole channel slabs (`monomials_along`, dim 0 of a
   block's channels-first monomials), in the expansion's order;
 - FieldSFA after it: a 1x1 convolution (one GEMM per block of frames) and its per-field
@@ -21,9 +23,9 @@ image batch, channels first, from the frames to the top, with one op per layer:
 After the last level the image goes back to JoinFields' flat ``(..., T, rows*cols*K)``.
 Same results as the layers one by one up to float rounding (tests/layers/
 test_field_levels.py), several times faster (docs/results.md). Only
-eval-ready levels qualify: fitted, weight-shared FieldSFAs (the first with the means of
-one image), regular fields, and Noise that is the identity (eval mode or std 0);
-anything else runs layer by layer.
+eval-ready levels qualify: fitted, weight-shared SFAs (the first's means within a
+float32-safe bias of one image's fields), regular fields, and Noise that is the identity
+(eval mode or std 0); anything else runs layer by layer.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ from .field_sfa import FieldSFA
 from .fields import JoinFields, Switchboard
 from .linalg import fold_is_safe, folded_bias
 from .noise import Noise
+from .sfa import SFA
 
 #: the expansion and the GEMM after it run in blocks of frames with this many bytes of
 #: monomials (see `_level`)
@@ -51,13 +54,16 @@ class FieldLevel:
     """One matched level and ``end``, the index of the layer after its JoinFields."""
 
     switchboard: Switchboard
-    reduce: FieldSFA
+    reduce: SFA  # a FieldSFA(shared) or a plain pooled SFA, as ``out``
     expansion: PolynomialExpansion
-    out: FieldSFA
+    out: SFA
     end: int
-    mean_image: Tensor  # (C, H, W) float64: the pixel means whose fields are reduce's means
+    mean_image: Tensor  # (C, H, W) float64: the image whose fields centre reduce's input
     cut_reduce: tuple[float, float] | None = None  # nn.Hardtanh bounds after reduce
     cut_out: tuple[float, float] | None = None  # ... after out
+    # (K, rows, cols) float64: reduce's output for the fields of mean_image minus its
+    # means (None where they are that image's fields, as a fitted FieldSFA's are)
+    reduce_bias: Tensor | None = None
 
 
 def _is_identity(m: nn.Module) -> bool:
@@ -80,54 +86,68 @@ def _skip_identities(layers: Sequence[nn.Module], i: int) -> int:
 
 
 def _shared_fit(m: nn.Module, in_features: int, fields: int) -> bool:
-    return (
-        isinstance(m, FieldSFA)
-        and m.shared
-        and m.is_fitted
-        and m.in_features == in_features
-        and m.fields == fields
-    )
+    """A fitted SFA with one projection for all ``fields``: FieldSFA(shared), or a plain
+    `SFA` (pooled; not a subclass, whose forward may differ)."""
+    if isinstance(m, FieldSFA):
+        return m.shared and m.is_fitted and m.in_features == in_features and m.fields == fields
+    return type(m) is SFA and m.is_fitted and m.in_features == in_features
 
 
-#: `mean_image` accepts per-field means whose largest deviation from one image's moves an
-#: output by at most this (the outputs of an SFA have unit variance): float32 rounding
+def field_means(layer: SFA, fields: int) -> Tensor:
+    """The (P, D) means a weight-shared SFA subtracts from each field: a FieldSFA's own,
+    or a pooled SFA's one mean for every field."""
+    return layer.mean if layer.mean.ndim == 2 else layer.mean.expand(fields, -1)
+
+
+#: `centring` takes per-field means whose largest deviation from one image's moves an
+#: output by at most this as that image's (the outputs of an SFA have unit variance):
+#: float32 rounding
 MEAN_IMAGE_TOL = 1e-5
 
 
-def mean_image(sb: Switchboard, layer: FieldSFA) -> Tensor | None:
-    """The (C, H, W) image whose fields (cut by ``sb``) are ``layer``'s per-field means
-    (P, fh*fw*C), or None if they are not one image's. A FieldSFA fitted on a
+def centring(sb: Switchboard, layer: SFA) -> tuple[Tensor, Tensor | None] | None:
+    """How a level centres ``layer``'s fields (cut by ``sb``) in image layout: the (C, H, W)
+    image whose fields are nearest the layer's per-field means (`field_means`; each pixel
+    the average of the means that cover it), and the (K, rows, cols) bias the rest needs
+    after the convolution, ``(fields of the image - means) @ projection``, or None where
+    the image's fields are the means (`MEAN_IMAGE_TOL`). A FieldSFA fitted on a
     Switchboard's fields has such means (each field's mean is the mean of its cells, up to
-    the rounding of its sums: `MEAN_IMAGE_TOL`), so subtracting this image from the input
-    centres every field before the convolution (precise whatever the means' size, unlike
-    folding them into a bias)."""
+    the rounding of its sums); a pooled SFA's one mean generally is not one image's fields,
+    so it takes the bias. Subtracting the image keeps float32 precise whatever the means'
+    size, unlike folding them whole into a bias; None if the rest is too large to fold
+    (`fold_is_safe`), and the layers run one by one."""
     h, w, c = sb.in_grid
     (fh, fw), steps = sb.field, sb.steps
-    p = layer.mean.shape[0]
-    cols = layer.mean.to(torch.float64).reshape(p, fh, fw, c).permute(0, 3, 1, 2)
+    means = field_means(layer, sb.fields).to(torch.float64)
+    p = means.shape[0]
+    cols = means.reshape(p, fh, fw, c).permute(0, 3, 1, 2)
     cols = cols.reshape(p, -1).T[None]  # (1, C*fh*fw, P), unfold's layout
     total = F.fold(cols, (h, w), sb.field, stride=steps)
     count = F.fold(torch.ones_like(cols), (h, w), sb.field, stride=steps)
     image = total / count.clamp_min(1.0)
-    gap = (F.unfold(image, sb.field, stride=steps) - cols).abs()[0].T  # (P, C*fh*fw)
+    gap = (F.unfold(image, sb.field, stride=steps) - cols)[0].T  # (P, C*fh*fw)
     gap = gap.reshape(p, c, fh, fw).permute(0, 2, 3, 1).reshape(p, -1)  # the fields' order
-    if float((gap @ layer.projection.to(torch.float64).abs()).max()) > MEAN_IMAGE_TOL:
+    proj = layer.projection.to(torch.float64)
+    if float((gap.abs() @ proj.abs()).max()) <= MEAN_IMAGE_TOL:
+        return image[0], None
+    if not fold_is_safe(gap, proj):
         return None
-    return image[0]
+    rows, cols_ = sb.out_grid
+    return image[0], (gap @ proj).T.reshape(-1, rows, cols_)
 
 
-def _cached_mean_image(sb: Switchboard, layer: FieldSFA) -> Tensor | None:
-    """`mean_image`, kept on the layer until its buffers change (a rollout runs the network
+def _cached_centring(sb: Switchboard, layer: SFA) -> tuple[Tensor, Tensor | None] | None:
+    """`centring`, kept on the layer until its buffers change (a rollout runs the network
     thousands of times; the fold and its check cost about 1 ms)."""
     mean, proj = layer.mean, layer.projection
     try:
         key = (id(sb), sb.in_grid, sb.field, mean._version, proj._version)
     except RuntimeError:  # inference tensors (assigned by hand) have no version counter
-        return mean_image(sb, layer)
-    cached = layer.__dict__.get("_mean_image_cache")
+        return centring(sb, layer)
+    cached = layer.__dict__.get("_centring_cache")
     if cached is None or cached[0] != key or cached[1] is not mean or cached[2] is not proj:
-        cached = (key, mean, proj, mean_image(sb, layer))
-        layer.__dict__["_mean_image_cache"] = cached
+        cached = (key, mean, proj, centring(sb, layer))
+        layer.__dict__["_centring_cache"] = cached
     return cached[3]
 
 
@@ -155,10 +175,11 @@ def match_level(layers: Sequence[nn.Module], i: int, dtype: torch.dtype) -> Fiel
     join = layers[j] if j < len(layers) else None
     if not isinstance(join, JoinFields):
         return None
-    image = _cached_mean_image(sb, reduce)
-    if image is None:
+    centred = _cached_centring(sb, reduce)
+    if centred is None:
         return None
-    return FieldLevel(sb, reduce, expansion, out, j + 1, image, cut_reduce, cut_out)
+    image, bias = centred
+    return FieldLevel(sb, reduce, expansion, out, j + 1, image, cut_reduce, cut_out, bias)
 
 
 def match_levels(layers: Sequence[nn.Module], i: int, dtype: torch.dtype) -> list[FieldLevel]:
@@ -214,6 +235,9 @@ def _level(img: Tensor, level: FieldLevel, next_mean: Tensor | None, centre: boo
     sb, dtype = level.switchboard, img.dtype
     weight = level.reduce.projection.to(dtype)
     y = _centred_convolution(img, level, weight) if centre else sb.convolve(img, weight)
+    if level.reduce_bias is not None:  # the rest of the means (a pooled SFA's)
+        rest = level.reduce_bias.to(dtype)
+        y = y + rest if y.requires_grad else y.add_(rest)
     n, k, rows, cols = y.shape
     out = level.out
     w = out.projection.to(dtype)  # (M, K)
@@ -222,7 +246,7 @@ def _level(img: Tensor, level: FieldLevel, next_mean: Tensor | None, centre: boo
     fold = dtype == torch.float64 or fold_is_safe(out.mean, out.projection)
     # the per-field means as a bias (P, K), or as an image to subtract from the monomials
     bias = folded_bias(out.mean, out.projection, dtype) if fold else None
-    means = None if fold else out.mean.to(dtype).T.reshape(m, rows, cols)
+    means = None if fold else field_means(out, p).to(dtype).T.reshape(m, rows, cols)
     shift = None if next_mean is None else next_mean.to(dtype).permute(1, 2, 0).reshape(p, -1)
     if level.cut_out is None and shift is not None:  # one add for both
         bias, shift = (-shift if bias is None else bias - shift), None
