@@ -31,8 +31,8 @@ beside MDP 3.6's hinet network of the same plan on the same Pong frames.
    first (`switchboard_check`). Printed: fit seconds, forward frames/s on
    the held-out frames and the best |corr| of the 8 slowest outputs with ball_x, ball_y and
    paddle_y on them, both sides, measured in one run. Without ``--mdp-python`` only our
-   column is printed. ``--levels`` also fits `pooled_stack` (MDP's ``CloneLayer``
-   algorithm in our layers) and prints it against MDP level by level: the same-column
+   column is printed. ``--levels`` also fits `float64_stack` (the same network with MDP's
+   float64 sums) and prints it against MDP level by level: the same-column
    |corr| of each level's held-out outputs and the largest difference of each SFA layer's
    training delta values (`level_rows`).
 
@@ -112,9 +112,10 @@ def pong(
     return experiment_walk_data(build(cfg), tag, frames)
 
 
-def stack(size: int, device: torch.device) -> torch.nn.Sequential:
-    """The benchmarked hsfa_stack for size x size frames (seed 0, SETTINGS)."""
-    return ts.hsfa_stack((size, size), seed=0, **SETTINGS).to(device)
+def stack(size: int, device: torch.device, weights: str = "pooled") -> torch.nn.Sequential:
+    """The benchmarked hsfa_stack for size x size frames (seed 0, SETTINGS; ``weights``:
+    hsfa_stack's field SFAs, "pooled" being MDP's CloneLayer network)."""
+    return ts.hsfa_stack((size, size), seed=0, weights=weights, **SETTINGS).to(device)
 
 
 def median_seconds(device: torch.device, f: Callable[[], object], repeats: int) -> float:
@@ -138,7 +139,7 @@ def speed_rows(args: argparse.Namespace, device: torch.device) -> list[list[str]
     threads = sorted({default, args.threads or default}) if device.type == "cpu" else [default]
     for size in args.sizes:
         train = pong(size, 10, args.fit_frames, "collect").inputs.to(device)
-        model = ts.fit(stack(size, device), train)
+        model = ts.fit(stack(size, device, args.weights), train)
         test = pong(size, 10, max(args.batch, 100), "analysis").inputs.to(device)
         flat = test.reshape(-1, test.shape[-1])
         for n in threads:
@@ -238,13 +239,11 @@ print(json.dumps({**stats, "deltas": deltas}))
 """
 
 
-def pooled_stack(size: int, device: torch.device) -> torch.nn.Sequential:
-    """`stack` with MDP's ``CloneLayer`` algorithm in the fields (``pooled=True``: a plain
-    `SFA`, one mean and covariance pooled over all positions, float64 products, in place
-    of every `FieldSFA`, whose per-field means are our design, see its docstring)."""
-    return ts.hsfa_stack((size, size), seed=0, pooled=True, matmul_dtype="float64", **SETTINGS).to(
-        device
-    )
+def float64_stack(size: int, device: torch.device) -> torch.nn.Sequential:
+    """`stack` (MDP's ``CloneLayer`` algorithm: a plain `SFA` in the fields, one mean and
+    covariance pooled over all positions) with float64 chunk products, as MDP's numpy
+    sums, so that its levels can be compared with MDP's to float precision."""
+    return ts.hsfa_stack((size, size), seed=0, matmul_dtype="float64", **SETTINGS).to(device)
 
 
 def level_outputs(model: torch.nn.Sequential, x: torch.Tensor) -> list[torch.Tensor]:
@@ -280,7 +279,7 @@ def level_rows(
     plan: Sequence[HsfaLevel], ours: list[torch.Tensor], deltas: list[torch.Tensor], res: dict
 ) -> list[list[str]]:
     """Rows (level, outputs, median and share > 0.99 of the same-column |corr|, largest
-    delta difference per SFA layer) of our pooled network against MDP's, level by level."""
+    delta difference per SFA layer) of our float64 network against MDP's, level by level."""
     theirs = [torch.tensor(d) for d in res["deltas"]]
     rows = []
     for i, (lv, y) in enumerate(zip(plan, ours, strict=True)):
@@ -309,7 +308,7 @@ def compare(
     args: argparse.Namespace, device: torch.device
 ) -> tuple[list[list[str]], str, list[list[str]]]:
     """Table rows (quantity, ours, MDP, ratio) of the MDP comparison, the plan said, and
-    with ``--levels`` the rows of `level_rows` and of our pooled network's correlations."""
+    with ``--levels`` the rows of `level_rows` and of our float64 network's correlations."""
     size = args.compare_size
     walk = {"seed": args.seed, "aim_prob": args.aim_prob}
     train = pong(size, args.envs, args.envs * args.steps, "collect", **walk)
@@ -323,7 +322,7 @@ def compare(
             raise SystemExit(f"--compare-size {size}: the fields of {lv} do not tile its grid")
     x, xt = train.inputs.to(device), test.inputs.reshape(-1, test.inputs.shape[-1])
     force = test.driving_force.reshape(-1, test.driving_force.shape[-1])
-    model = stack(size, device)
+    model = stack(size, device, args.weights)
     starts = train.starts.to(device)
     t_fit = timed(device, lambda: ts.fit(model, x, episode_starts=starts))
     fps = forward_fps(model, xt.to(device), args.repeats)
@@ -333,7 +332,7 @@ def compare(
     cells = [[f"{t_fit:.2f}"], [f"{fps:,.0f}"], *[[f"{c:.3f}"] for c in ours_corr]]
     levels: list[list[str]] = []
     if args.levels and args.mdp_python:
-        pooled = ts.fit(pooled_stack(size, device), x, episode_starts=starts).eval()
+        pooled = ts.fit(float64_stack(size, device), x, episode_starts=starts).eval()
         *pooled_levels, pooled_out = level_outputs(pooled, xt.to(device))
         pooled_corr = best_corr(pooled_out, force)
         pooled_deltas = [layer.delta.cpu() for layer in pooled if isinstance(layer, ts.SFA)]
@@ -367,7 +366,7 @@ def compare(
             res["levels"] = [arrays[f"level{i}"] for i in range(len(plan))]
             levels = level_rows(plan, pooled_levels, pooled_deltas, res)
             corr = " / ".join(f"{c:.4f}" for c in pooled_corr)
-            levels.append(["best abs corr (8 slowest), ours pooled", "", corr, "", ""])
+            levels.append(["best abs corr (8 slowest), ours float64", "", corr, "", ""])
             corr = " / ".join(f"{c:.4f}" for c in mdp_corr)
             levels.append(["best abs corr (8 slowest), MDP", "", corr, "", ""])
     names = ["fit s", "forward frames/s", *[f"best abs corr {f} (8 slowest)" for f in FORCES]]
@@ -397,11 +396,17 @@ def main(argv: list[str] | None = None) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="the comparison's walk seed (train.py's)")
     p.add_argument("--mdp-python", default=None, help="an interpreter with MDP 3.6")
+    p.add_argument(
+        "--weights",
+        default="pooled",
+        choices=ts.hsfa.FIELD_WEIGHTS,
+        help="our field SFAs (hsfa_stack's weights; MDP's network is always pooled)",
+    )
     p.add_argument("--mdp-repeats", type=int, default=3, help="MDP forward timings (median)")
     p.add_argument(
         "--levels",
         action="store_true",
-        help="with --mdp-python: also fit our pooled network and compare it level by level",
+        help="with --mdp-python: also fit our network with float64 sums, compare it level by level",
     )
     args = p.parse_args(argv)
     if args.levels and not (args.mdp_python and args.compare_size):
@@ -412,7 +417,8 @@ def main(argv: list[str] | None = None) -> None:
     print(
         f"load={load} OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY', 'default')} "
         f"device={device} threads={torch.get_num_threads()} "
-        f"settings={SETTINGS} defaults={DEFAULTS} plan features={LEVEL_FEATURES}"
+        f"settings={SETTINGS} weights={args.weights} defaults={DEFAULTS} "
+        f"plan features={LEVEL_FEATURES}"
     )
     if args.sizes:
         rows = speed_rows(args, device)
@@ -433,7 +439,7 @@ def main(argv: list[str] | None = None) -> None:
         print(table(head, rows))
         if levels:
             print(
-                "\nlevel by level, our pooled network (MDP's CloneLayer algorithm) against "
+                "\nlevel by level, our network with float64 sums against "
                 "MDP's on the held-out frames (same-column |corr| of each level's outputs; "
                 "largest |difference| of the training delta values, per SFA layer: reduce, "
                 "out; the top's layers):"

@@ -44,7 +44,7 @@ def test_mdp_switchboard_cuts_our_fields():
 
 
 @pytest.mark.skipif(not MDP_PYTHON.exists(), reason="no MDP 3.6 venv at /tmp/mdp-venv")
-def test_levels_compare_our_pooled_network_with_mdps(capsys, threads):
+def test_levels_compare_our_float64_network_with_mdps(capsys, threads):
     """--levels: our pooled network is MDP's algorithm, so its first SFA (a linear SFA on
     the same pooled fields of the same frames) has MDP's delta values."""
     args = ["--sizes", "", "--threads", "1", "--compare-size", "20", "--envs", "4"]
@@ -54,7 +54,7 @@ def test_levels_compare_our_pooled_network_with_mdps(capsys, threads):
     level = next(line for line in out.splitlines() if line.startswith("| 1: 20x20x1 -> 3x3x16 |"))
     reduce_gap = float(level.split("|")[5].split(",")[0])
     assert reduce_gap < 1e-4
-    assert "| top |" in out and "ours pooled |" in out and "MDP |" in out
+    assert "| top |" in out and "ours float64 |" in out and "MDP |" in out
 
 
 def test_levels_without_mdp_is_refused(capsys):

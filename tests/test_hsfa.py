@@ -76,7 +76,7 @@ def test_stack_shapes_seeds_and_single_frames():
 
 def test_separate_weights_and_time_frames():
     data = small_pong(12, frames=1200)
-    stack = ts.hsfa_stack((12, 12), seed=0, field=6, stride=3, shared=False, out_features=8)
+    stack = ts.hsfa_stack((12, 12), seed=0, field=6, stride=3, weights="separate", out_features=8)
     assert any(isinstance(m, ts.FieldSFA) for m in stack)
     assert ts.fit(stack, data.frames)(data.frames).shape == (8, 150, 8)
     pair = torch.cat([data.frames[:, :-1], data.frames[:, 1:]], -1)  # (2, H, W) time frames
@@ -85,10 +85,11 @@ def test_separate_weights_and_time_frames():
 
 
 def test_pooled_fields_are_plain_sfas_on_the_pooled_fields():
-    """pooled=True: MDP's CloneLayer network; its first field SFA is an SFA fitted on the
-    switchboard's fields taken as independent sequences (their statistics pooled)."""
+    """weights="pooled" (the default): MDP's CloneLayer network; its first field SFA is an
+    SFA fitted on the switchboard's fields taken as independent sequences (their
+    statistics pooled)."""
     data = small_pong(12, frames=1200)
-    stack = ts.hsfa_stack((12, 12), seed=0, field=6, stride=3, pooled=True, matmul_dtype="float64")
+    stack = ts.hsfa_stack((12, 12), seed=0, field=6, stride=3, matmul_dtype="float64")
     assert not any(isinstance(m, ts.FieldSFA) for m in stack)
     ts.fit(stack, data.frames.double(), episode_starts=data.episode_starts)
     fields = stack[1](data.frames.double())  # (B, P, T, 36)
@@ -101,8 +102,8 @@ def test_pooled_fields_are_plain_sfas_on_the_pooled_fields():
 @pytest.mark.parametrize(
     ("kwargs", "name"),
     [
-        ({"pooled": True, "shared": False}, "pooled"),
-        ({"pooled": 1}, "pooled"),
+        ({"weights": "shared"}, "weights"),
+        ({"weights": True}, "weights"),
         ({"features": [[8]]}, "features"),
         ({"features": []}, "features"),
         ({"field": 0}, "field"),

@@ -2,11 +2,10 @@
 standard network for frames too large for flat SFA, `hsfa_stack`, and its plan.
 
 A level cuts its input grid into overlapping receptive fields (`Switchboard`) and runs
-the thesis block Noise -> SFA -> Noise -> PolynomialExpansion -> SFA in every field as
-`FieldSFA`: each field's own mean and one projection for all fields, fitted on the
-within-field statistics (``shared=True``: weight sharing without the position codes that
-pooling raw fields learns, see `FieldSFA`), or separate weights per field; `JoinFields`
-makes the fields' outputs the grid of the next level. Levels
+the thesis block Noise -> SFA -> Noise -> PolynomialExpansion -> SFA in every field with
+one set of weights for all fields (``weights``: a plain `SFA` on the pooled fields, MDP's
+``CloneLayer``; or `FieldSFA` with each field's own mean, or separate weights per field);
+`JoinFields` makes the fields' outputs the grid of the next level. Levels
 are added until the grid has at most ``top_grid`` cells per side; a flat thesis stack on
 the last grid gives the ``out_features`` slow features. The plan (`hsfa_plan`) is a pure
 function of the image shape and the settings, so benchmarks can build the same network
@@ -143,6 +142,10 @@ def hsfa_plan(
 _PER_FRAME = (Noise, Switchboard, JoinFields, ProjectionLayer, PolynomialExpansion, nn.Hardtanh)
 
 
+#: ``hsfa_stack``'s ``weights``: the field SFAs' kinds
+FIELD_WEIGHTS = ("pooled", "field_means", "separate")
+
+
 class HierarchicalSFA(nn.Sequential):
     """An nn.Sequential whose forward runs every fitted level (Switchboard, weight-shared
     SFA, expansion, weight-shared SFA, JoinFields; FieldSFA(shared) or pooled SFA) in
@@ -192,8 +195,7 @@ def hsfa_stack(
     noise_std: float = 0.0,
     top_noise_std: float | None = None,
     cutoff: float | None = 4.0,
-    shared: bool = True,
-    pooled: bool = False,
+    weights: str = "pooled",
     channels_first: bool = False,
     matmul_dtype: str = "float32",
 ) -> HierarchicalSFA:
@@ -219,11 +221,13 @@ def hsfa_stack(
     SFAs' rank rule already keeps the solves well posed, noise-free fields gave the best
     ball x at 50x50 of the settings tried (docs/results.md), and a streamed fit would draw
     the noise again on every pass. Every SFA keeps at most its count (``clip=True``).
-    The field SFAs are `FieldSFA` with per-field means and one projection
-    (``shared=True``) or separate weights per field (``shared=False``); ``pooled=True``
-    puts a plain `SFA` in every field instead, one mean and covariance pooled over all
-    positions: MDP's ``CloneLayer`` network, for comparisons with MDP's hinet (it learns
-    position codes, see `FieldSFA`). ``matmul_dtype``
+    ``weights`` picks the field SFAs: ``"pooled"`` (the default) a plain `SFA`, one mean
+    and covariance pooled over all positions, MDP's ``CloneLayer`` network; a few of its
+    slowest outputs are position codes (constant in time, different between fields),
+    harmless with these fields and the cut, and it followed ball x best at 100x100 and
+    200x200 (docs/results.md); ``"field_means"`` `FieldSFA(shared=True)`, each field's own
+    mean and one projection from the within-field statistics (no position codes);
+    ``"separate"`` `FieldSFA` with separate weights per field (MDP's ``Layer``). ``matmul_dtype``
     is the dtype of the field SFAs' chunk products ("float32": about half the fit time);
     the top's SFAs use float64 (their inputs are small, and their rank decisions on
     560 quadratic terms need it).
@@ -245,8 +249,7 @@ def hsfa_stack(
         noise_std: noise before every later switchboard and expansion.
         top_noise_std: noise in the top; None: ``noise_std``.
         cutoff: the clip in standard deviations; None or inf: no clip.
-        shared: one projection for all fields of a level (else one per field).
-        pooled: plain pooled `SFA`s in the fields (MDP's ``CloneLayer``); needs ``shared``.
+        weights: ``"pooled"``, ``"field_means"`` or ``"separate"`` (above).
         channels_first: the frames are ``(C, H, W)`` flattened.
         matmul_dtype: ``"float32"`` or ``"float64"``, the field SFAs' chunk products.
 
@@ -284,10 +287,8 @@ def hsfa_stack(
         else check_nonnegative(owner, "top_noise_std", top_noise_std)
     )
     dtype = check_matmul_dtype(owner, "matmul_dtype", matmul_dtype)
-    if not isinstance(pooled, bool):
-        raise ArgumentError(owner, "pooled", pooled, "must be a bool")
-    if pooled and not shared:
-        raise ArgumentError(owner, "pooled", pooled, "pools the fields' statistics: needs shared")
+    if weights not in FIELD_WEIGHTS:
+        raise ArgumentError(owner, "weights", weights, f"must be one of {FIELD_WEIGHTS}")
     shape = tuple(image_shape)
     if channels_first:
         if len(shape) != 3:
@@ -309,10 +310,10 @@ def hsfa_stack(
         return Noise(std, relative="feature", seed=None if seed is None else seed + i)
 
     def sfa(k: int, fields: bool = True) -> nn.Module:
-        if fields and pooled:  # one mean and covariance over all positions (CloneLayer)
+        if fields and weights == "pooled":  # one mean and covariance over all positions
             return SFA(k, clip=True, matmul_dtype=dtype)
-        if fields:  # per-field means; one projection (shared) or one per field
-            return FieldSFA(k, clip=True, matmul_dtype=dtype, shared=shared)
+        if fields:  # per-field means; one projection or one per field
+            return FieldSFA(k, clip=True, matmul_dtype=dtype, shared=weights == "field_means")
         return SFA(k, clip=True, matmul_dtype=torch.float64)  # the top: small, exact
 
     def cut() -> list[nn.Module]:

@@ -23,5 +23,4 @@ stack:                # null values: hsfa_stack's defaults (docs/architecture.md
   features: null      # [reduce, out] slow features per field, per level (the last repeats)
   top_grid: null      # add levels until the grid is at most this many cells per side
   top_layers: null    # flat thesis layers on top
-  shared: null        # true: one set of weights for all fields; false: FieldSFA per field
-  pooled: null        # true: plain SFAs pooled over the fields (MDP's CloneLayer network)
+  weights: null       # pooled (one SFA for all fields, MDP's CloneLayer), field_means, separate

@@ -30,6 +30,7 @@ def fitted(frames: torch.Tensor, **kwargs) -> ts.HierarchicalSFA:
         "top_layers": 2,
         "noise_std": 0.01,
         "matmul_dtype": "float64",
+        "weights": "field_means",
     }
     stack = ts.hsfa_stack((20, 20), **(settings | kwargs))
     return ts.fit(stack, frames)
@@ -43,14 +44,14 @@ def by_layer(stack: nn.Module, end: int, x: torch.Tensor) -> torch.Tensor:
     return nn.Sequential(*list(stack)[1:end])(x)  # no shortcuts at all
 
 
-@pytest.mark.parametrize("pooled", [False, True])
+@pytest.mark.parametrize("weights", ["field_means", "pooled"])
 @pytest.mark.parametrize("cutoff", [4.0, 0.5, None])
-def test_levels_equal_the_layers_one_by_one(frames, cutoff, pooled):
-    stack = fitted(frames, cutoff=cutoff, pooled=pooled)
+def test_levels_equal_the_layers_one_by_one(frames, cutoff, weights):
+    stack = fitted(frames, cutoff=cutoff, weights=weights)
     levels = levels_of(stack)
     assert len(levels) == 2  # 20 -> 9 -> 4: both levels chain
     # a pooled SFA's one mean is not one image's fields: the rest is a bias
-    assert all((lv.reduce_bias is not None) == pooled for lv in levels)
+    assert all((lv.reduce_bias is not None) == (weights == "pooled") for lv in levels)
     end = levels[-1].end
     with torch.no_grad():
         x64 = frames.double()
@@ -65,9 +66,9 @@ def test_levels_equal_the_layers_one_by_one(frames, cutoff, pooled):
         torch.testing.assert_close(stack(frames), whole, rtol=1e-3, atol=1e-3)
 
 
-@pytest.mark.parametrize("pooled", [False, True])
-def test_blocks_of_frames_give_the_same_result(frames, monkeypatch, pooled):
-    stack = fitted(frames, pooled=pooled)
+@pytest.mark.parametrize("weights", ["field_means", "pooled"])
+def test_blocks_of_frames_give_the_same_result(frames, monkeypatch, weights):
+    stack = fitted(frames, weights=weights)
     levels = levels_of(stack)
     with torch.no_grad():
         whole = run_levels(levels, frames)
@@ -75,9 +76,9 @@ def test_blocks_of_frames_give_the_same_result(frames, monkeypatch, pooled):
         torch.testing.assert_close(run_levels(levels, frames), whole, rtol=0, atol=1e-6)
 
 
-@pytest.mark.parametrize("pooled", [False, True])
-def test_levels_backpropagate_like_the_layers(frames, pooled):
-    stack = fitted(frames, pooled=pooled)
+@pytest.mark.parametrize("weights", ["field_means", "pooled"])
+def test_levels_backpropagate_like_the_layers(frames, weights):
+    stack = fitted(frames, weights=weights)
     levels = levels_of(stack, torch.float64)
     x = frames[:2, :20].double().requires_grad_(True)
     run_levels(levels, x).square().sum().backward()
@@ -107,7 +108,7 @@ def test_time_frames_enter_channels_first(frames):
 def test_which_stacks_qualify(frames):
     unfitted = ts.hsfa_stack((20, 20), seed=0, field=4, stride=2)
     assert levels_of(unfitted) == []
-    separate = fitted(frames, shared=False)
+    separate = fitted(frames, weights="separate")
     assert levels_of(separate) == []  # per-field weights: the layers' own path
     irregular = fitted(frames, field=6, stride=4)  # (20 - 6) % 4 != 0
     assert levels_of(irregular) == []
@@ -129,13 +130,13 @@ def test_which_stacks_qualify(frames):
     assert levels_of(moved, torch.float64) == []
 
 
-@pytest.mark.parametrize("pooled", [False, True])
-def test_large_means_stay_precise_in_float32(frames, pooled):
+@pytest.mark.parametrize("weights", ["field_means", "pooled"])
+def test_large_means_stay_precise_in_float32(frames, weights):
     """Frames in 0..255 (a camera's scale): the level centres its input by the mean image
     instead of folding the means into a bias, so float32 keeps its precision (pooled: the
     rest of the one mean, a bias of the output's scale)."""
     big = frames * 255.0 + 1000.0
-    stack = fitted(big, pooled=pooled)
+    stack = fitted(big, weights=weights)
     assert not ts.layers.linalg.fold_is_safe(stack[2].mean, stack[2].projection)
     levels = levels_of(stack)
     assert levels
@@ -146,12 +147,12 @@ def test_large_means_stay_precise_in_float32(frames, pooled):
         assert float((ours.double() - exact).abs().max()) < 1e-3 * float(exact.abs().max())
 
 
-@pytest.mark.parametrize("pooled", [False, True])
-def test_means_subtracted_from_the_monomials_give_the_same_result(frames, monkeypatch, pooled):
+@pytest.mark.parametrize("weights", ["field_means", "pooled"])
+def test_means_subtracted_from_the_monomials_give_the_same_result(frames, monkeypatch, weights):
     """Where folding the second SFA's per-field means into a bias is unsafe in float32,
     they are subtracted from the block's monomials: the same outputs as the layers one by
     one (float64 always folds)."""
-    stack = fitted(frames, pooled=pooled)
+    stack = fitted(frames, weights=weights)
     levels = levels_of(stack)
     calls = []
 

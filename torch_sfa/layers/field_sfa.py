@@ -56,13 +56,14 @@ class FieldSFA(SFA):
     ``shared=True`` keeps each field's own mean but fits one projection for all fields,
     on the within-field statistics (the mean over fields of each field's covariance; the
     pooled differences): weights shared over positions as in MDP's ``CloneLayer``, without
-    its failure mode. A plain `SFA` after a Switchboard pools the raw fields, so a
-    direction that only tells the positions apart (a wall in some fields, background in
-    others: constant in time, different between fields) has variance but no temporal
-    change, and comes out as the slowest feature; deep hierarchies then pass position
-    codes instead of the scene (seen at 200x200 Pong with 10-pixel fields and no clip:
-    every correlation below 0.03; `hsfa_stack`'s scaled fields and clip avoid it, see
-    docs/results.md).
+    its position codes. A plain `SFA` after a Switchboard (``CloneLayer``, and
+    `hsfa_stack`'s default) pools the raw fields, so a direction that only tells the
+    positions apart (a wall in some fields, background in others: constant in time,
+    different between fields) has variance but no temporal change, and comes out among the
+    slowest features; with too small fields and no clip, deep hierarchies then pass
+    position codes instead of the scene (seen at 200x200 Pong with 10-pixel fields and no
+    clip: every correlation below 0.03; `hsfa_stack`'s scaled fields and clip avoid it,
+    see docs/results.md).
 
     Takes SFA's arguments and ``shared``. Buffers: ``mean`` (P, D), ``projection``
     (P, D, K) (shared: (D, K)), ``delta`` (P, K) ascending per field (shared: (K,)),
