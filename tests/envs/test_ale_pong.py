@@ -97,3 +97,26 @@ def test_aimed_walk_returns_balls_and_needs_ale_pong():
     assert lost(1.0) < 0.5 * lost(0.0)
     with pytest.raises(TypeError, match="ALE Pong"):
         AleAimedWalk(RandomWalk())(None, Pong(2, 10))
+
+
+def test_aimed_walk_goes_where_the_ball_crosses_the_paddle_face():
+    """The target is the ball's y at PADDLE_FACE_X at its last step's velocity, reflected at
+    WALLS_Y (closed form here), not the ball's y now."""
+    from types import SimpleNamespace
+
+    from torch_sfa.envs.ale_aimed_walk import AleAimedWalk
+    from torch_sfa.envs.ale_pong import DRIVING_FORCE_NAMES, PADDLE_TO_BALL, WALLS_Y
+
+    env = SimpleNamespace(driving_force_names=DRIVING_FORCE_NAMES, num_envs=1)
+    env.device, env.dtype = torch.device("cpu"), torch.float32
+    walk = AleAimedWalk(RandomWalk(seed=0), aim_prob=1.0, aim_spread=0.0, seed=1)
+    paddle = 130.0
+    for x, y in ((96.0, 92.0), (100.0, 100.0)):  # in play, moving (+4, +8) per step
+        env.driving_force = torch.tensor([[x, y, paddle, 100.0, 1.0]])
+        action = walk(torch.zeros(1, 4), env)
+    # (189 - 100) / 4 = 22.25 steps more: y 100 + 178 = 278, past the bottom wall (205) and
+    # back: 205 - (278 - 205) = 132; the paddle's RAM y is PADDLE_TO_BALL above the ball's
+    lo, hi = WALLS_Y
+    assert lo < 132.0 < hi
+    target = 132.0 - PADDLE_TO_BALL
+    torch.testing.assert_close(action, torch.tensor([(paddle - target) / 10.0]))

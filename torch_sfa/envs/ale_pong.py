@@ -48,6 +48,11 @@ ACTIONS = (3, 0, 2)
 #: RAM[54] - 47); and about the pixels an agent step moves the paddle, over 3
 PADDLE_TO_BALL = 7.0
 PIXELS_PER_ACTION = 10.0
+#: the ball's RAM x where it turns at the player's paddle face, and its RAM y where it
+#: turns at the top and bottom walls (the most frequent turning values over 12,000 agent
+#: steps of a walk that returns every ball; the ball moves 4 x units per agent step)
+PADDLE_FACE_X = 189.0
+WALLS_Y = (46.0, 205.0)
 
 
 @dataclass(frozen=True)
