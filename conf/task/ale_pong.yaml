@@ -18,4 +18,4 @@ walk:                # the SFA phase's random walk: a uniform random action in [
   noise: 0.0         # probability retarget_prob per step
   retarget_prob: 0.2
   aim_prob: 0.2      # torch_sfa.envs.AleAimedWalk: on 20% of the approaches the paddle
-  aim_spread: 8.0    # follows the ball (+-8 pixels), so rallies come into the data
+  aim_spread: 8.0    # goes where the ball will cross its face (+-8 pixels): rallies in the data

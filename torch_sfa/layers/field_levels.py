@@ -4,7 +4,7 @@ hierarchical SFA network (`torch_sfa.hsfa_stack`), used by `torch_sfa.fitting.ru
 A level is Switchboard -> SFA -> [Hardtanh] -> PolynomialExpansion -> SFA -> [Hardtanh]
 -> JoinFields, each SFA weight-shared over the fields: a FieldSFA(shared) with per-field
 means, or a plain pooled `SFA` with one mean for all fields (MDP's ``CloneLayer``;
-``hsfa_stack(pooled=True)``). Identity Noise layers may sit before the expansion;
+``hsfa_stack``'s default). Identity Noise layers may sit before the expansion;
 Hardtanh is a clip, MDP's CutoffNode. Layer by layer, its data changes
 layout four times (fields into the leading dims, feature-major products, rows for the
 GEMM, fields back into the features). Here a level's data stays an (N, K, rows, cols)
