@@ -31,8 +31,8 @@ beside MDP 3.6's hinet network of the same plan on the same Pong frames.
    first (`switchboard_check`). Printed: fit seconds, forward frames/s on
    the held-out frames and the best |corr| of the 8 slowest outputs with ball_x, ball_y and
    paddle_y on them, both sides, measured in one run. Without ``--mdp-python`` only our
-   column is printed. ``--levels`` also fits `float64_stack` (the same network with MDP's
-   float64 sums) and prints it against MDP level by level: the same-column
+   column is printed. ``--levels`` also fits the pooled `stack` with float64 sums (as
+   MDP's) and prints it against MDP level by level: the same-column
    |corr| of each level's held-out outputs and the largest difference of each SFA layer's
    training delta values (`level_rows`).
 
@@ -112,10 +112,16 @@ def pong(
     return experiment_walk_data(build(cfg), tag, frames)
 
 
-def stack(size: int, device: torch.device, weights: str = "pooled") -> torch.nn.Sequential:
+def stack(
+    size: int, device: torch.device, weights: str = "pooled", matmul_dtype: str = "float32"
+) -> torch.nn.Sequential:
     """The benchmarked hsfa_stack for size x size frames (seed 0, SETTINGS; ``weights``:
-    hsfa_stack's field SFAs, "pooled" being MDP's CloneLayer network)."""
-    return ts.hsfa_stack((size, size), seed=0, weights=weights, **SETTINGS).to(device)
+    hsfa_stack's field SFAs, "pooled" being MDP's CloneLayer network; ``--levels`` takes
+    float64 chunk products, as MDP's numpy sums, to compare its levels to float precision)."""
+    net = ts.hsfa_stack(
+        (size, size), seed=0, weights=weights, matmul_dtype=matmul_dtype, **SETTINGS
+    )
+    return net.to(device)
 
 
 def median_seconds(device: torch.device, f: Callable[[], object], repeats: int) -> float:
@@ -239,13 +245,6 @@ print(json.dumps({**stats, "deltas": deltas}))
 """
 
 
-def float64_stack(size: int, device: torch.device) -> torch.nn.Sequential:
-    """`stack` (MDP's ``CloneLayer`` algorithm: a plain `SFA` in the fields, one mean and
-    covariance pooled over all positions) with float64 chunk products, as MDP's numpy
-    sums, so that its levels can be compared with MDP's to float precision."""
-    return ts.hsfa_stack((size, size), seed=0, matmul_dtype="float64", **SETTINGS).to(device)
-
-
 def level_outputs(model: torch.nn.Sequential, x: torch.Tensor) -> list[torch.Tensor]:
     """The outputs (N, dims) on the CPU after every `JoinFields` (one per level), then the
     network's own output: one forward, each part run on the part before it."""
@@ -276,14 +275,18 @@ def delta_gaps(ours: Sequence[torch.Tensor], theirs: Sequence[torch.Tensor]) -> 
 
 
 def level_rows(
-    plan: Sequence[HsfaLevel], ours: list[torch.Tensor], deltas: list[torch.Tensor], res: dict
+    plan: Sequence[HsfaLevel],
+    ours: list[torch.Tensor],
+    deltas: list[torch.Tensor],
+    mdp_levels: list[np.ndarray],
+    mdp_deltas: list[list[float]],
 ) -> list[list[str]]:
     """Rows (level, outputs, median and share > 0.99 of the same-column |corr|, largest
     delta difference per SFA layer) of our float64 network against MDP's, level by level."""
-    theirs = [torch.tensor(d) for d in res["deltas"]]
+    theirs = [torch.tensor(d) for d in mdp_deltas]
     rows = []
     for i, (lv, y) in enumerate(zip(plan, ours, strict=True)):
-        c = same_columns(res["levels"][i], y)
+        c = same_columns(mdp_levels[i], y)
         gaps = delta_gaps(deltas[2 * i : 2 * i + 2], theirs[2 * i : 2 * i + 2])  # reduce, out
         grids = f"{'x'.join(map(str, lv.in_grid))} -> {'x'.join(map(str, lv.out_grid))}"
         cells = [f"{np.median(c):.4f}", f"{(c > 0.99).mean():.1%}", _gaps(gaps)]
@@ -332,11 +335,12 @@ def compare(
     cells = [[f"{t_fit:.2f}"], [f"{fps:,.0f}"], *[[f"{c:.3f}"] for c in ours_corr]]
     levels: list[list[str]] = []
     if args.levels and args.mdp_python:
-        pooled = ts.fit(float64_stack(size, device), x, episode_starts=starts).eval()
-        *pooled_levels, pooled_out = level_outputs(pooled, xt.to(device))
-        pooled_corr = best_corr(pooled_out, force)
-        pooled_deltas = [layer.delta.cpu() for layer in pooled if isinstance(layer, ts.SFA)]
-        del pooled
+        exact = stack(size, device, "pooled", matmul_dtype="float64")
+        ts.fit(exact, x, episode_starts=starts).eval()
+        *exact_levels, exact_out = level_outputs(exact, xt.to(device))
+        exact_corr = best_corr(exact_out, force)
+        exact_deltas = [layer.delta.cpu() for layer in exact if isinstance(layer, ts.SFA)]
+        del exact
     if args.mdp_python:
         cfg = {
             "levels": [asdict(lv) for lv in plan],
@@ -363,9 +367,9 @@ def compare(
         for row, m, r in zip(cells, mdp_cells, ratios, strict=True):
             row += [m, f"{r:.2f}"]
         if args.levels:
-            res["levels"] = [arrays[f"level{i}"] for i in range(len(plan))]
-            levels = level_rows(plan, pooled_levels, pooled_deltas, res)
-            corr = " / ".join(f"{c:.4f}" for c in pooled_corr)
+            mdp_levels = [arrays[f"level{i}"] for i in range(len(plan))]
+            levels = level_rows(plan, exact_levels, exact_deltas, mdp_levels, res["deltas"])
+            corr = " / ".join(f"{c:.4f}" for c in exact_corr)
             levels.append(["best abs corr (8 slowest), ours float64", "", corr, "", ""])
             corr = " / ".join(f"{c:.4f}" for c in mdp_corr)
             levels.append(["best abs corr (8 slowest), MDP", "", corr, "", ""])
