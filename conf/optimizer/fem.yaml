@@ -14,3 +14,8 @@ inflation: 1.2
 # min_std: lower bound on the RMS std of the search distribution (null: none).  It keeps a
 # 17-parameter search on slow features from collapsing early (experiment=near_optimal).
 min_std: null
+# restart_below / restart_after: a search whose mean fitness over its last `window` samples
+# is still below restart_below after restart_after samples since its (re)start begins again
+# from the start (torch_sfa.optim.fem; null: no restarts).  experiment=near_optimal sets them.
+restart_below: null
+restart_after: null

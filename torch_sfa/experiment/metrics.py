@@ -27,6 +27,7 @@ def summarize(history: RlHistory, analysis: SfaAnalysis) -> dict[str, Any]:
       ``last500_reward``: mean over runs and the last 500 episodes (all when fewer);
       ``run_last500_reward``: that mean per run (``runs`` floats), e.g. for the fraction of
       runs that play near-optimally.
+    - ``run_restarts`` (where the optimizer restarts searches, FEM): restarts per run.
     - ``online_corr`` (only with ``online.frames`` > 0): per driving-force component, the
       policy features' best |r| at the start of each generation (prequential, on the
       online walk of that generation's world).
@@ -54,6 +55,8 @@ def summarize(history: RlHistory, analysis: SfaAnalysis) -> dict[str, Any]:
         "rl_seconds": float(history.seconds),
         "env_steps_per_s": float(steps / roll) if roll > 0 else 0.0,
     }
+    if history.run_restarts is not None:
+        metrics["run_restarts"] = list(history.run_restarts)
     if history.online:  # per driving-force component: the best |r| per generation
         names = history.online[0].keys()
         metrics["online_corr"] = {n: [float(o[n]) for o in history.online] for n in names}

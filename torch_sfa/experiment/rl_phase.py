@@ -47,6 +47,7 @@ class RlHistory:
     rollout_seconds: list[float] = field(default_factory=list)
     seconds: float = 0.0  # wall time of the RL phase, over all sessions
     online: list[dict[str, float]] = field(default_factory=list)  # per gen: name -> best |r|
+    run_restarts: list[int] | None = None  # per run, where the optimizer restarts searches
 
     def state_dict(self) -> dict[str, Any]:
         return {
@@ -57,6 +58,7 @@ class RlHistory:
             "rollout_seconds": list(self.rollout_seconds),
             "seconds": self.seconds,
             "online": [dict(o) for o in self.online],
+            "run_restarts": self.run_restarts,
         }
 
     @classmethod
@@ -69,6 +71,7 @@ class RlHistory:
             rollout_seconds=list(d["rollout_seconds"]),
             seconds=float(d["seconds"]),
             online=[dict(o) for o in d.get("online", [])],  # absent before online learning
+            run_restarts=d.get("run_restarts"),  # absent before FEM's restarts
         )
 
     def episode_returns(self) -> Tensor:
@@ -209,6 +212,9 @@ class RlPhase:
         h = self.history
         h.returns.append(returns.cpu())
         h.stats.append(_stats(self.optimizer))
+        restarts = getattr(self.optimizer, "restarts", None)  # FEM: (R,) per search
+        if restarts is not None:
+            h.run_restarts = [int(v) for v in restarts.reshape(-1).tolist()]
         h.steps.append(int(result.lengths.sum()))  # env steps inside episodes
         h.rollout_seconds.append(seconds)
         h.generation = g + 1

@@ -205,6 +205,8 @@ class FEMConfig:
     top_fraction: float | None = None
     warmup: int | None = None
     diagonal: bool | None = None
+    restart_below: float | None = None
+    restart_after: int | None = None
 
 
 @dataclass

@@ -42,6 +42,8 @@ class SearchOptimizer:
     """
 
     state_type: type[NamedTuple]
+    #: state fields a saved state may lack (added later): they are kept from this search
+    added_fields: tuple[str, ...] = ()
 
     def __init__(self, center: Tensor, seed: int | None, init: Callable[[Tensor], Any]) -> None:
         name = type(self).__name__
@@ -90,6 +92,8 @@ class SearchOptimizer:
 
     def load_state_dict(self, state_dict: dict) -> None:
         fields = self.state_type._fields
+        current = self.state._asdict()
+        state_dict = {**{k: current[k] for k in self.added_fields}, **state_dict}
         missing = set(fields) - set(state_dict)
         if missing:
             raise ValueError(

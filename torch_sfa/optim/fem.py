@@ -22,6 +22,18 @@ Constant fitness (all ties) gives every sample the same mid utility (see ``shapi
 mean random-walks and the covariance widens slowly (std x ~2.2 per 1000 samples with the
 defaults) instead of freezing, which is what a Pong policy with zero reward everywhere needs.
 
+Restarts (off by default; ``restart_below`` with ``restart_after``): a search whose window
+mean is still below ``restart_below`` once ``restart_after`` samples were told to it since
+its (re)start begins again from its start center and covariance. Why a target and not
+stagnation: on a noisy RL fitness a converged good search and a stuck one look alike (both
+sit at the ``min_std`` floor with a flat window), and CMA-ES's stagnation restarts would
+throw the good ones away too; only the level of the fitness tells them apart (CMA-ES's
+``ftarget`` plays the same role). The check runs at the end of each ``tell``, per search;
+the restarted search keeps its window, so for its first ``window`` samples it is ranked
+against its old fitnesses as well (samples below them get utility 0 and move nothing).
+``restart_after`` >= ``window``, so the window a check reads holds only the current
+search's fitnesses. Restarts draw nothing: the other searches of a batch are unchanged.
+
 Defaults (tuned; PyBrain's window 50, forget 0.1, top 0.5, inflation 1.2 collapse
 prematurely in 10-D: 0 of 5 seeds reach 1e-6 on the sphere). The fix is a covariance
 learning rate (``cov_forget`` 0.035) well below the mean's (``forget`` 0.25): the mean may
@@ -69,6 +81,12 @@ class FEMState(NamedTuple):
         warmup: ``()`` int64: no update before this many fitnesses were told.
         min_std: ``()`` the lower bound on the RMS std (0: none).
         diagonal: ``()`` bool, diagonal mode.
+        age: ``(...)`` int64 samples told to each search since its (re)start.
+        restarts: ``(...)`` int64 restarts of each search.
+        start_center: ``(..., d)`` where a restarted search begins again.
+        start_cov: ``(..., d, d)`` the covariance it begins with.
+        restart_below: ``()`` the window mean a search must reach (-inf: no restarts).
+        restart_after: ``()`` int64 samples a search gets to reach it (0: no restarts).
     """
 
     center: Tensor  # (..., d)
@@ -82,6 +100,17 @@ class FEMState(NamedTuple):
     warmup: Tensor  # () int64: no update before this many fitnesses were told
     min_std: Tensor  # () lower bound on the RMS std (0: none)
     diagonal: Tensor  # () bool
+    age: Tensor  # (...) int64: samples told since the search's (re)start
+    restarts: Tensor  # (...) int64
+    start_center: Tensor  # (..., d)
+    start_cov: Tensor  # (..., d, d)
+    restart_below: Tensor  # () window mean to reach (-inf: off)
+    restart_after: Tensor  # () int64 samples to reach it in (0: off)
+
+
+#: fields added after the first release: a saved state without them gets them from the
+#: search it is loaded into (no restarts were possible before)
+ADDED_FIELDS = ("age", "restarts", "start_center", "start_cov", "restart_below", "restart_after")
 
 
 def fem_init(
@@ -97,6 +126,8 @@ def fem_init(
     warmup: int = DEFAULTS["warmup"],
     diagonal: bool = False,
     min_std: float | None = None,
+    restart_below: float | None = None,
+    restart_after: int | None = None,
 ) -> FEMState:
     """Start searches at ``center`` (..., d) with covariance ``cov`` or isotropic ``std``.
 
@@ -104,7 +135,9 @@ def fem_init(
     (..., d). Neither: std 1. ``cov_forget=None`` uses ``forget``. ``warmup``: fitnesses to
     collect before the first update (ranking needs 2; PyBrain waits for a full window).
     ``min_std`` bounds the RMS standard deviation sqrt(trace(Sigma) / d) from below
-    (useful for noisy RL fitness; off by default). The state has the center's dtype.
+    (useful for noisy RL fitness; off by default). ``restart_below`` / ``restart_after``
+    (both or neither): restart a search whose window mean is below ``restart_below`` after
+    ``restart_after`` samples (module docstring). The state has the center's dtype.
 
     Args:
         center: ``(..., d)``: leading dims are independent searches.
@@ -119,6 +152,8 @@ def fem_init(
         warmup: fitnesses told before the first update.
         diagonal: keep only the variances.
         min_std: a lower bound on the RMS std; None: none.
+        restart_below: the window mean a search must reach; None: no restarts.
+        restart_after: the samples it gets to reach it, an int >= ``window``.
 
     Returns:
         A `FEMState`.
@@ -149,6 +184,20 @@ def fem_init(
         raise ArgumentError(name, "inflation", inflation, "must be a finite number > 0")
     if min_std is not None and not 0.0 <= float(min_std) < math.inf:
         raise ArgumentError(name, "min_std", min_std, "must be a finite number >= 0")
+    if (restart_below is None) != (restart_after is None):
+        given = "restart_below" if restart_after is None else "restart_after"
+        missing = "restart_after" if restart_after is None else "restart_below"
+        value = restart_below if restart_after is None else restart_after
+        raise ArgumentError(name, given, value, f"needs {missing} too (both or neither)")
+    if restart_below is not None and not math.isfinite(float(restart_below)):
+        raise ArgumentError(name, "restart_below", restart_below, "must be a finite number")
+    if restart_after is not None and (
+        isinstance(restart_after, bool)
+        or int(restart_after) != restart_after
+        or int(restart_after) < int(window)
+    ):
+        why = f"must be an int >= window ({int(window)}): a check reads a whole window"
+        raise ArgumentError(name, "restart_after", restart_after, why)
     if cov is not None and std is not None:
         raise ValueError(f"{name}: give cov or std, not both")
     batch, d = center.shape[:-1], center.shape[-1]
@@ -182,9 +231,10 @@ def fem_init(
     if diagonal:
         cov = cov * eye
     t = lambda v: torch.tensor(float(v), **kw)  # noqa: E731
+    long = dict(dtype=torch.int64, device=center.device)
     return FEMState(
         center=center.clone(),
-        cov=cov,
+        cov=cov.clone(),
         window=torch.zeros(*batch, int(window), **kw),
         count=torch.zeros((), dtype=torch.int64, device=center.device),
         forget=t(forget),
@@ -194,6 +244,12 @@ def fem_init(
         warmup=torch.tensor(int(warmup), dtype=torch.int64, device=center.device),
         min_std=t(0.0 if min_std is None else min_std),
         diagonal=torch.tensor(bool(diagonal), device=center.device),
+        age=torch.zeros(batch, **long),
+        restarts=torch.zeros(batch, **long),
+        start_center=center.clone(),
+        start_cov=cov,
+        restart_below=t(-math.inf if restart_below is None else restart_below),
+        restart_after=torch.tensor(0 if restart_after is None else int(restart_after), **long),
     )
 
 
@@ -268,6 +324,7 @@ def fem_tell(state: FEMState, samples: Tensor, fitness: Tensor) -> FEMState:
         if diagonal:
             outer = outer * eye
         cov = (1 - b) * cov + (b * state.inflation) * outer
+    center, cov, age, restarts = _restart_stuck(state, center, cov, window, samples.shape[-2])
     # Step-size floor: min_std, and never below what float precision can resolve (so a
     # converged search keeps a representable, SPD covariance instead of underflowing).
     info = torch.finfo(c.dtype)
@@ -281,7 +338,25 @@ def fem_tell(state: FEMState, samples: Tensor, fitness: Tensor) -> FEMState:
         cov=cov,
         window=window,
         count=torch.tensor(count, dtype=torch.int64, device=c.device),
+        age=age,
+        restarts=restarts,
     )
+
+
+def _restart_stuck(
+    state: FEMState, center: Tensor, cov: Tensor, window: Tensor, told: int
+) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """Begin again every search that has had ``restart_after`` samples since its (re)start
+    and whose window mean is below ``restart_below`` (the module docstring's rule)."""
+    age = state.age + told
+    after = int(state.restart_after)
+    if after == 0:
+        return center, cov, age, state.restarts
+    stuck = (age >= after) & (window.mean(-1) < state.restart_below)
+    center = torch.where(stuck.unsqueeze(-1), state.start_center, center)
+    cov = torch.where(stuck[..., None, None], state.start_cov, cov)
+    age = torch.where(stuck, torch.zeros_like(age), age)
+    return center, cov, age, state.restarts + stuck.to(torch.int64)
 
 
 class FEM(SearchOptimizer):
@@ -296,8 +371,9 @@ class FEM(SearchOptimizer):
         std: the isotropic start std, a scalar or ``(d,)`` / ``(R, d)``.
         seed: seed of the sampling generator.
         **settings (Any): `fem_init`'s keywords (``window``, ``forget``, ``cov_forget``,
-            ``top_fraction``, ``inflation``, ``warmup``, ``diagonal``, ``min_std``; or
-            ``cov`` instead of ``std``); defaults in `DEFAULTS`.
+            ``top_fraction``, ``inflation``, ``warmup``, ``diagonal``, ``min_std``,
+            ``restart_below``, ``restart_after``; or ``cov`` instead of ``std``); defaults
+            in `DEFAULTS`.
 
     Raises:
         torch_sfa.errors.ArgumentError: a bad setting (std 0, -1 or inf, ...), naming it.
@@ -319,6 +395,7 @@ class FEM(SearchOptimizer):
     """
 
     state_type = FEMState
+    added_fields = ADDED_FIELDS
 
     def __init__(
         self, center: Tensor, std: float | Tensor = 1.0, *, seed: int | None = None, **settings
@@ -336,6 +413,12 @@ class FEM(SearchOptimizer):
     def _tell(self, samples: Tensor, fitness: Tensor) -> FEMState:
         return fem_tell(self.state, samples, fitness)
 
+    @property
+    def restarts(self) -> Tensor:
+        """``(R,)`` int64 restarts of each search (``()`` for an unbatched center)."""
+        r = self.state.restarts
+        return r[0] if self.unbatched else r
+
     def stats(self) -> dict[str, float]:
         """Python floats for logging: step size (RMS std), covariance trace, axis ratio."""
         cov = self.state.cov
@@ -350,4 +433,5 @@ class FEM(SearchOptimizer):
             "axis_ratio": float((eig[..., -1] / eig[..., 0]).sqrt().mean()),
             "center_norm": float(self.state.center.norm(dim=-1).mean()),
             "evaluations": float(self.state.count),
+            "restarts": float(self.state.restarts.sum()),
         }
