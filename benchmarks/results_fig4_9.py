@@ -105,6 +105,8 @@ def read_job(job: Path) -> dict | None:
     opt_str += "".join(
         f" {k} {opt[k]}" for k in ("std", "inflation", "min_std") if opt.get(k) is not None
     )
+    if opt.get("restart_below") is not None:
+        opt_str += f" restart below {opt['restart_below']} after {opt['restart_after']}"
     rl = cfg.get("rl", {})
     opt_str += f", pop {rl.get('popsize')}"
     if int(rl.get("episodes_per_sample") or 1) > 1:
@@ -166,6 +168,29 @@ def table(jobs: list[dict]) -> str:
             f"| {m['env_steps_per_s']:,.0f} |"
         )
     return "\n".join(rows)
+
+
+def run_spread(jobs: list[dict]) -> str:
+    """Per job with per-run results: the spread of the runs' last-500 means and the restarts."""
+    lines = []
+    for j in jobs:
+        runs = j["m"].get("run_last500_reward")
+        if not runs:
+            continue
+        ordered = sorted(runs)
+        line = (
+            f"{j['method']}: per-run last500 min {ordered[0]:.3f}, median "
+            f"{ordered[len(ordered) // 2]:.3f}, max {ordered[-1]:.3f}, "
+            f"lowest five {', '.join(f'{v:.2f}' for v in ordered[:5])}"
+        )
+        restarts = j["m"].get("run_restarts")
+        if restarts is not None:
+            hit = [(r, v) for r, v in zip(restarts, runs, strict=True) if r > 0]
+            line += f"; {len(hit)} runs restarted ({sum(restarts)} restarts)"
+            if hit:
+                line += ", their last500 " + ", ".join(f"{v:.2f}" for _, v in hit)
+        lines.append(line)
+    return "\n".join(lines)
 
 
 def smooth(curve: list[float], window: int) -> list[float]:
@@ -238,6 +263,9 @@ def main() -> None:
             continue
         print(f"\n{d}  ({len(jobs)} jobs)\n")
         print(table(jobs))
+        spread = run_spread(jobs)
+        if spread:
+            print("\n" + spread)
         everything += jobs
     if everything:
         path = figure(everything, args.out / f"{args.name}.png", args.filter)

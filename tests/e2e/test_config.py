@@ -155,6 +155,8 @@ def test_output_dirs_are_under_outputs():
         ("optimizer.std=inf", "optimizer.std"),
         ("optimizer.inflation=inf", "optimizer.inflation"),
         ("optimizer.min_std=nan", "optimizer.min_std"),
+        ("optimizer.restart_below=8", "optimizer.restart_below"),
+        ("optimizer.restart_after=100", "optimizer.restart_after"),
         ("task.walk.rate=0", "task.walk.rate"),
         ("task.walk.rate=inf", "task.walk.rate"),
         ("task.walk.retarget_prob=2", "task.walk.retarget_prob"),
@@ -178,6 +180,13 @@ def test_wrong_value_names_the_key(override, key):
     assert str(err.value).startswith(key + "="), str(err.value)
     assert err.value.key == key
     assert time.perf_counter() - t0 < 5  # refused before any work
+
+
+def test_a_restart_check_shorter_than_the_window_names_restart_after():
+    cfg = compose_cfg(["task=pong", "experiment=near_optimal", "optimizer.restart_after=10"])
+    with pytest.raises(ConfigError) as err:
+        validate(cfg)
+    assert err.value.key == "optimizer.restart_after" and "window (50)" in str(err.value)
 
 
 @pytest.mark.parametrize(
@@ -259,9 +268,11 @@ def test_run_fails_before_any_work(tmp_path, extra, key):
 
 
 def test_near_optimal_preset_is_the_documented_recipe():
-    """docs/results.md's near-optimal run: k 16, 8 episodes per sample, min_std 0.05."""
+    """docs/results.md's near-optimal run: k 16, 8 episodes per sample, min_std 0.05,
+    restarts below 8 after 150 generations."""
     cfg = compose_cfg(["task=pong", "experiment=near_optimal"])
     assert cfg.features.k == 16 and cfg.optimizer.min_std == 0.05
+    assert (cfg.optimizer.restart_below, cfg.optimizer.restart_after) == (8.0, 1500)
     assert (cfg.rl.runs, cfg.rl.episodes, cfg.rl.episodes_per_sample) == (20, 40000, 8)
     assert cfg.rl.popsize == 10 and cfg.task.paddle_speed == 15.0
     validate(cfg)

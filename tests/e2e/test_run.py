@@ -215,3 +215,25 @@ def test_episodes_per_sample_resumes_exactly(tiny):
     resumed = run(tiny(*extra, "resume=true", name="part"))
     for key in SAME:
         assert resumed[key] == full[key], key
+
+
+def test_restarts_are_counted_per_run_and_resume_exactly(tiny):
+    """FEM restarts (an unreachable target: every search restarts at each check) are in
+    metrics.json per run, and a resumed run restarts as an uninterrupted one does."""
+    extra = (
+        "optimizer.window=2",
+        "optimizer.restart_after=2",
+        "optimizer.restart_below=1000",
+        "rl.episodes=12",
+    )
+    full = run(tiny(*extra, name="full"))
+    # popsize 3 (experiment=smoke): 4 generations, each ends in a check and a restart
+    assert full["run_restarts"] == [4, 4]
+    stopped = run(tiny(*extra, "rl.stop_after_episodes=6", name="part"))
+    assert stopped["interrupted"]
+    resumed = run(tiny(*extra, "resume=true", name="part"))
+    assert resumed["run_restarts"] == full["run_restarts"]
+    for key in SAME:
+        assert resumed[key] == full[key], key
+    plain = run(tiny("rl.episodes=12", name="plain"))
+    assert plain["run_restarts"] == [0, 0]

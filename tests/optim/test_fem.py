@@ -3,6 +3,7 @@ import math
 import pytest
 import torch
 
+from torch_sfa.errors import ArgumentError
 from torch_sfa.optim import FEM, fem_ask, fem_init, fem_tell
 
 D = torch.float64
@@ -174,3 +175,89 @@ def test_resume_is_exact():
     assert torch.equal(a.center, c.center)
     assert torch.equal(a.state.cov, c.state.cov)
     assert torch.equal(a.ask(2), c.ask(2))
+
+
+def _two_peaks(x):
+    """A wide local peak (1) at the origin beside a narrow global one (10) at (1.5, 0)."""
+    c = torch.tensor([1.5, 0.0], dtype=x.dtype)
+    return torch.maximum(1 - 0.5 * (x**2).sum(-1), 10 - 20 * ((x - c) ** 2).sum(-1))
+
+
+def _search_two_peaks(**restart):
+    g = torch.Generator().manual_seed(0)
+    state = fem_init(torch.zeros(64, 2, dtype=D), std=0.5, min_std=0.01, **restart)
+    for _ in range(200):
+        x = fem_ask(state, 10, g)
+        state = fem_tell(state, x, _two_peaks(x))
+    return state
+
+
+def test_restarts_free_the_searches_stuck_on_a_local_peak():
+    plain = _search_two_peaks()
+    stuck = _two_peaks(plain.center) < 5
+    assert 10 <= int(stuck.sum()) <= 54, "the case must have stuck and free searches"
+    assert int(plain.restarts.sum()) == 0
+    state = _search_two_peaks(restart_below=5.0, restart_after=200)
+    assert (_two_peaks(state.center) > 9).all()
+    restarted = state.restarts > 0
+    assert restarted.any() and (~restarted).any()
+    # a restart draws nothing: a search that never restarted took exactly the plain path
+    assert torch.equal(state.center[~restarted], plain.center[~restarted])
+    assert torch.equal(state.cov[~restarted], plain.cov[~restarted])
+
+
+def test_a_restart_begins_at_the_start_after_restart_after_samples():
+    start = torch.tensor([[1.0, 2.0], [3.0, 4.0]], dtype=D)
+    state = fem_init(
+        start,
+        std=torch.tensor([[0.5, 0.5], [1.0, 2.0]], dtype=D),
+        window=20,
+        restart_below=5.0,
+        restart_after=30,
+    )
+    g = torch.Generator().manual_seed(1)
+    low_high = torch.tensor([[1.0], [9.0]], dtype=D)  # search 0 stays below 5, 1 above
+    for told in (10, 20):
+        x = fem_ask(state, 10, g)
+        state = fem_tell(state, x, low_high.expand(2, 10) + 1e-3 * x[..., 0])
+        assert state.age.tolist() == [told, told] and state.restarts.tolist() == [0, 0]
+    assert not torch.equal(state.center[0], start[0])
+    x = fem_ask(state, 10, g)
+    state = fem_tell(state, x, low_high.expand(2, 10) + 1e-3 * x[..., 0])
+    assert state.age.tolist() == [0, 30] and state.restarts.tolist() == [1, 0]
+    assert torch.equal(state.center[0], start[0])
+    assert torch.equal(state.cov[0], torch.diag(torch.tensor([0.25, 0.25], dtype=D)))
+    assert not torch.equal(state.center[1], start[1])
+
+
+def test_fem_reports_restarts_and_loads_a_state_saved_before_them():
+    opt = FEM(torch.zeros(3, 2), std=0.5, seed=0, restart_below=1.0, restart_after=50)
+    for _ in range(6):
+        x = opt.ask(10)
+        opt.tell(x, torch.zeros(3, 10))  # below 1 everywhere: all restart after 5 gens
+    assert opt.restarts.tolist() == [1, 1, 1] and opt.stats()["restarts"] == 3.0
+    saved = opt.state_dict()
+    for k in ("age", "restarts", "start_center", "start_cov", "restart_below", "restart_after"):
+        del saved[k]  # as a checkpoint written before restarts existed
+    old = FEM(torch.zeros(3, 2), std=0.5, seed=0)
+    old.load_state_dict(saved)
+    assert torch.equal(old.center, opt.center) and old.restarts.tolist() == [0, 0, 0]
+    x = old.ask(10)
+    old.tell(x, torch.zeros(3, 10))  # no restart settings in it: none happen
+    assert old.restarts.tolist() == [0, 0, 0]
+
+
+@pytest.mark.parametrize(
+    "kwargs, key",
+    [
+        (dict(restart_below=5.0), "restart_below"),
+        (dict(restart_after=100), "restart_after"),
+        (dict(restart_below=float("nan"), restart_after=100), "restart_below"),
+        (dict(restart_below=1.0, restart_after=49), "restart_after"),
+        (dict(restart_below=1.0, restart_after=60.5), "restart_after"),
+        (dict(restart_below=1.0, restart_after=True), "restart_after"),
+    ],
+)
+def test_bad_restart_settings_name_the_key(kwargs, key):
+    with pytest.raises(ArgumentError, match=f"fem_init: {key}"):
+        fem_init(torch.zeros(2), **kwargs)

@@ -81,3 +81,19 @@ def test_results_hsfa_prints_what_train_py_wrote(tmp_path):
     assert cells[4] == f"{metrics['sfa_seconds']:.0f}"
     assert 0 < float(cells[6]) < 8  # peak RSS of the job, GB
     assert cells[7] == f"{abs(metrics['correlation']['ball_x']['corr']):.3f}"
+
+
+def test_fig4_9_prints_the_runs_spread_and_restarts(tmp_path):
+    """results_fig4_9.py on a train.py run with FEM restarts (a target no run reaches):
+    the optimizer cell names the rule and the spread line counts the restarted runs."""
+    run = tmp_path / "run"
+    cmd = [sys.executable, "train.py", "experiment=smoke", "task.image_size=5", *TINY]
+    cmd += ["optimizer.window=2", "optimizer.restart_after=3", "optimizer.restart_below=1000"]
+    cmd += ["logging.figures=false", f"hydra.run.dir={run}", f"paths.outputs={tmp_path}"]
+    subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True)
+    restarts = json.loads((run / "metrics.json").read_text())["run_restarts"]
+    assert restarts == [2, 2]  # popsize 3, 2 generations: a check and a restart each
+    script = [sys.executable, "benchmarks/results_fig4_9.py", str(run), "--out", str(tmp_path)]
+    out = subprocess.run(script, cwd=ROOT, check=True, capture_output=True, text=True).stdout
+    assert "restart below 1000.0 after 3" in out
+    assert "2 runs restarted (4 restarts), their last500" in out
