@@ -175,6 +175,35 @@ def test_ctrl_c_checkpoints_and_resume_matches(tiny, monkeypatch):
         assert resumed[key] == full[key], key
 
 
+def test_an_interruption_inside_a_rollout_resumes_exactly(tiny, monkeypatch):
+    """SIGTERM lands mid-rollout, after the optimizer's ask advanced its generator: the
+    checkpoint then written must hold the state before that generation (it did not, and a
+    resumed 100-run job went its own way from the interrupted generation on)."""
+    import torch_sfa.rl
+
+    extra = ("rl.episodes=12", "rl.checkpoint_every=100")
+    full = run(tiny(*extra, name="full"))
+    real_rollout, calls = torch_sfa.rl.rollout, []
+
+    def interrupted(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 3:  # inside generation 2, its samples drawn
+            raise KeyboardInterrupt
+        return real_rollout(*args, **kwargs)
+
+    monkeypatch.setattr(torch_sfa.rl, "rollout", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        run(tiny(*extra, name="part"))
+    monkeypatch.setattr(torch_sfa.rl, "rollout", real_rollout)
+    saved = torch.load(
+        tiny(*extra, name="part").paths.output_dir + "/checkpoint.pt", weights_only=True
+    )
+    assert saved["rl"]["history"]["generation"] == 2
+    resumed = run(tiny(*extra, "resume=true", name="part"))
+    for key in (*SAME, "run_last500_reward", "run_restarts"):
+        assert resumed[key] == full[key], key
+
+
 def test_episodes_per_sample_plays_each_vector_several_times(tiny, monkeypatch):
     """rl.episodes_per_sample=2: each sampled vector plays 2 episodes side by side, the
     optimizer is told their mean, and rl.episodes / the reward curve count every episode."""

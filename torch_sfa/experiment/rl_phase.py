@@ -186,6 +186,29 @@ class RlPhase:
             return self._play(g)
 
     def _play(self, g: int) -> Tensor:
+        """Play generation ``g``; an interruption inside it (SIGTERM lands mid-rollout, after
+        ``ask`` has advanced the optimizer's generator) undoes its part, so the checkpoint
+        written then holds the state after generation g - 1 and a resume plays g exactly as
+        an uninterrupted run does."""
+        snapshot = self.optimizer.state_dict()
+        try:
+            return self._play_generation(g)
+        except KeyboardInterrupt:
+            self._undo_generation(g, snapshot)
+            raise
+
+    def _undo_generation(self, g: int, snapshot: dict[str, Any]) -> None:
+        """Back to the state after generation g - 1: the optimizer and the history (the
+        online list keeps its entry for g, see ``step``)."""
+        self.optimizer.load_state_dict(snapshot)
+        h = self.history
+        del h.returns[g:], h.stats[g:], h.steps[g:], h.rollout_seconds[g:]
+        h.generation = g
+        restarts = getattr(self.optimizer, "restarts", None)
+        if restarts is not None:
+            h.run_restarts = [int(v) for v in restarts.reshape(-1).tolist()]
+
+    def _play_generation(self, g: int) -> Tensor:
         from torch_sfa.rl import rollout
 
         if self.features.noise_std > 0:
