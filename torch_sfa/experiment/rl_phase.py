@@ -204,9 +204,13 @@ class RlPhase:
         h = self.history
         del h.returns[g:], h.stats[g:], h.steps[g:], h.rollout_seconds[g:]
         h.generation = g
+        self._record_restarts()
+
+    def _record_restarts(self) -> None:
+        """The optimizer's restarts per run into the history (FEM has them, (R,))."""
         restarts = getattr(self.optimizer, "restarts", None)
         if restarts is not None:
-            h.run_restarts = [int(v) for v in restarts.reshape(-1).tolist()]
+            self.history.run_restarts = [int(v) for v in restarts.reshape(-1).tolist()]
 
     def _play_generation(self, g: int) -> Tensor:
         from torch_sfa.rl import rollout
@@ -235,9 +239,7 @@ class RlPhase:
         h = self.history
         h.returns.append(returns.cpu())
         h.stats.append(_stats(self.optimizer))
-        restarts = getattr(self.optimizer, "restarts", None)  # FEM: (R,) per search
-        if restarts is not None:
-            h.run_restarts = [int(v) for v in restarts.reshape(-1).tolist()]
+        self._record_restarts()
         h.steps.append(int(result.lengths.sum()))  # env steps inside episodes
         h.rollout_seconds.append(seconds)
         h.generation = g + 1
