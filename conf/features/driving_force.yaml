@@ -11,4 +11,5 @@ standardize: true
 rl_noise_std: 0.0
 deltas: false         # true: the policy also sees y_t - y_(t-1) of its k features (2k inputs)
 velocities: 0         # n > 0: the policy also sees n slow features of the outputs' time differences
+components: null      # driving-force names the pipeline reads, e.g. [ball_x, ball_y, paddle_y]; null: all
 stack: null

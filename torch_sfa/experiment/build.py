@@ -188,12 +188,17 @@ def _instantiate_error(key: str, err: Exception) -> ConfigError:
 
 
 def build_features(
-    node: DictConfig, seed: int, frame_shape: tuple[int, ...] | None = None
+    node: DictConfig,
+    seed: int,
+    frame_shape: tuple[int, ...] | None = None,
+    driving_force_names: tuple[str, ...] = (),
 ) -> Features:
     """Feature settings and the stack factory; the stack is built once as a probe. A factory
     taking ``image_shape`` (`hsfa_stack`) gets the task's ``frame_shape`` unless the config
-    sets it (a time frame's (2, H, W) with ``channels_first``)."""
+    sets it (a time frame's (2, H, W) with ``channels_first``). ``features.components`` are
+    looked up in the task's ``driving_force_names``."""
     settings: FeaturesConfig = _to_object_features(node)
+    columns = _component_columns(settings, driving_force_names)
     stack = None
     if node.stack is not None:
         spec = _plain(node.stack)
@@ -224,6 +229,8 @@ def build_features(
                 f"is larger than the {out} features fitted (features.stack.out_features={out})",
             )
         del probe
+    if columns is not None:
+        stack = _with_head(stack, columns)
     k, select = settings.k, settings.select.value
     if settings.deltas and settings.velocities:
         why = "and features.deltas are two kinds of policy input: set one of them"
@@ -244,6 +251,33 @@ def build_features(
         stack=stack,
         deltas=settings.deltas,
     )
+
+
+def _component_columns(settings: FeaturesConfig, names: tuple[str, ...]) -> list[int] | None:
+    """The indices of ``features.components`` in the task's driving force (None: all)."""
+    chosen = settings.components
+    if chosen is None:
+        return None
+    if settings.source.value != "driving_force":
+        why = "names driving-force components: needs features.source=driving_force"
+        raise ConfigError("features.components", chosen, why)
+    if not chosen or len(set(chosen)) != len(chosen):
+        raise ConfigError("features.components", chosen, "must be distinct names, at least one")
+    unknown = [c for c in chosen if c not in names]
+    if unknown:
+        why = f"has {unknown}, not in this task's driving force {list(names)}"
+        raise ConfigError("features.components", chosen, why)
+    return [names.index(c) for c in chosen]
+
+
+def _with_head(stack: Callable[[int], nn.Module] | None, columns: list[int]) -> Any:
+    """``features.components``: `Columns` of the driving force, then the stack (if any)."""
+    from torch_sfa.layers import Columns
+
+    def with_head(s: int) -> nn.Module:
+        return nn.Sequential(Columns(columns), *([] if stack is None else [stack(s)]))
+
+    return with_head
 
 
 def _with_deltas(stack: Callable[[int], nn.Module] | None, k: int | str) -> Any:
@@ -390,14 +424,15 @@ def build(cfg: DictConfig) -> Experiment:
     online = _to_object(cfg.online, "online")
     logging_cfg = _to_object(cfg.logging, "logging")
     task = build_task(cfg.task)
-    features = build_features(cfg.features, seed, task.frame_shape)
+    features = build_features(cfg.features, seed, task.frame_shape, task.driving_force_names)
     optimizer, optimizer_name = build_optimizer(cfg.optimizer, rl.runs, seed)
     k = cfg.features.k  # before features.deltas made it all
     if cfg.features.stack is None and isinstance(k, int):
+        components = cfg.features.components
         width = (
             math.prod(task.frame_shape)
             if features.source == "frames"
-            else len(task.driving_force_names)
+            else len(components or task.driving_force_names)
         )
         if k > width:
             raise ConfigError(

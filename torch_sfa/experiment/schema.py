@@ -167,6 +167,7 @@ class FeaturesConfig:
     rl_noise_std: float = 0.0
     deltas: bool = False
     velocities: int = 0
+    components: Optional[list[str]] = None  # noqa: UP045 (OmegaConf wants typing's Optional)
     stack: Any = None
 
     def __post_init__(self) -> None:

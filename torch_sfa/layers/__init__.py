@@ -3,6 +3,7 @@ layers (differences, delays, an echo-state reservoir), and the receptive fields 
 hierarchical SFA."""
 
 from .base import FitLayer, NotFittedError, is_fittable
+from .columns import Columns
 from .difference_sfa import DifferenceSFA
 from .expansion import PolynomialExpansion, QuadraticExpansion
 from .field_sfa import FieldSFA
@@ -36,5 +37,6 @@ __all__ = [
     "EchoState",
     "Switchboard",
     "JoinFields",
+    "Columns",
     "FieldSFA",
 ]
