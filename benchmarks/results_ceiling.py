@@ -12,6 +12,13 @@ class *can* play near-optimally on these features, independent of the search.
 
     python train.py task=pong features.k=32 rl.runs=1 rl.episodes=10
     python benchmarks/results_ceiling.py outputs/runs/<that run>
+
+``--imitate TEACHER`` fits another target instead: the pre-activation of the best policy
+(the FEM center of the run with the highest last-500 mean) that a driving-force run of the
+same task found, computed on this run's walk data through the teacher's own features. On
+Pong hard, where the tracker is no good policy, that asks whether the student's features
+can express what FEM found on the state (or on part of it, ``features.components``); the
+line also gives the teacher policy's own reward, played here on the same episodes.
 """
 
 from __future__ import annotations
@@ -49,8 +56,14 @@ def load_run(run_dir: Path) -> tuple[Experiment, dict]:
 
 
 @torch.no_grad()
-def ceiling(exp: Experiment, ckpt: dict, episodes: int) -> dict[str, float]:
-    """R^2 of the least-squares tracker on the features, and its mean reward."""
+def ceiling(
+    exp: Experiment,
+    ckpt: dict,
+    episodes: int,
+    teacher: tuple[Experiment, dict, int] | None = None,
+) -> dict[str, float]:
+    """R^2 of the least-squares fit of the target (the tracker, or ``teacher``'s best policy)
+    on the run's features, and the mean reward of the fitted linear policy."""
     if exp.task.name != "pong":
         raise ConfigError("task.name", exp.task.name, "the tracker ceiling is defined for Pong")
     features = restore_features(exp, ckpt["pipeline"])
@@ -66,29 +79,78 @@ def ceiling(exp: Experiment, ckpt: dict, episodes: int) -> dict[str, float]:
     )
     f = features(data.inputs.to(exp.device)).reshape(-1, features.out_features).double()
     df = data.driving_force.reshape(-1, data.driving_force.shape[-1]).double().to(f.device)
-    names = exp.task.driving_force_names
-    ball_y, paddle_y = df[:, names.index("ball_y")], df[:, names.index("paddle_y")]
-    target = (ball_y - paddle_y) / exp.task.params.paddle_speed  # the policy clamps; don't
-    a = torch.cat([f, torch.ones_like(f[:, :1])], 1) if exp.rl.bias else f
+    result: dict[str, float] = {}
+    if teacher is None:
+        names = exp.task.driving_force_names
+        ball_y, paddle_y = df[:, names.index("ball_y")], df[:, names.index("paddle_y")]
+        target = (ball_y - paddle_y) / exp.task.params.paddle_speed  # the policy clamps
+    else:
+        teacher_features, w_teacher = _teacher_policy(exp, *teacher)
+        tf = teacher_features(data.driving_force.to(exp.device))
+        tf = _with_bias(tf.reshape(-1, teacher_features.out_features).double(), teacher[0])
+        target = tf @ w_teacher.double()
+        result["teacher_reward"] = _play(
+            exp, teacher_features, w_teacher, episodes, "driving_force"
+        )
+    a = _with_bias(f, exp)
     w = torch.linalg.lstsq(a, target[:, None]).solution[:, 0]
     r2 = 1 - ((a @ w - target) ** 2).mean() / target.var(correction=0)
     features.noise_std = noise  # play with the features the RL phase had
+    reward = _play(exp, features, w, episodes, exp.features.source)
+    return {**result, "r2": float(r2), "reward": reward, "norm": float(w.norm())}
+
+
+def _with_bias(f: torch.Tensor, exp: Experiment) -> torch.Tensor:
+    return torch.cat([f, torch.ones_like(f[:, :1])], 1) if exp.rl.bias else f
+
+
+def load_teacher(run_dir: Path) -> tuple[Experiment, dict, int]:
+    """A driving-force run, its checkpoint and its best run (highest last-500 mean)."""
+    teacher, ckpt = load_run(run_dir)
+    if teacher.features.source != "driving_force":
+        why = "must be a driving-force run (features.source=driving_force)"
+        raise ConfigError("--imitate", teacher.features.name, why)
+    per_run = json.loads((run_dir / "metrics.json").read_text()).get("run_last500_reward")
+    if not per_run:
+        raise ConfigError("--imitate", str(run_dir), "its metrics.json has no run_last500_reward")
+    return teacher, ckpt, max(range(len(per_run)), key=per_run.__getitem__)
+
+
+def _teacher_policy(exp: Experiment, teacher: Experiment, ckpt: dict, best: int) -> tuple:
+    """The teacher's fitted features and the FEM center of its run ``best``."""
+    if teacher.task.params != exp.task.params:
+        raise ConfigError("--imitate", teacher.task.name, "is a run of another task setting")
+    w = ckpt["rl"]["optimizer"]["center"][best].to(exp.device)
+    return restore_features(teacher, ckpt["pipeline"]), w
+
+
+def _play(exp: Experiment, features, w: torch.Tensor, episodes: int, source: str) -> float:
+    """Mean return of ``episodes`` episodes of the fixed linear policy ``w`` on ``features``
+    (``source`` = what the features read; the same env seed for every policy)."""
     env = exp.task.make_env(episodes, exp.device, derive_seed(exp.seed, "ceiling"))
     params = w.float().expand(1, episodes, -1).contiguous()
     steps = int(exp.rl.max_steps or env.params.max_steps)
-    played = rollout(env, features, params, steps, source=exp.features.source, seed=0)
-    return {"r2": float(r2), "reward": float(played.returns.mean()), "norm": float(w.norm())}
+    played = rollout(env, features, params, steps, source=source, seed=0)
+    return float(played.returns.mean())
 
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("runs", nargs="+", type=Path, help="train.py run directories")
     ap.add_argument("--episodes", type=int, default=1000, help="episodes the fixed policy plays")
+    ap.add_argument(
+        "--imitate", type=Path, help="a driving-force run whose best policy is the target"
+    )
     args = ap.parse_args(argv)
+    try:
+        teacher = None if args.imitate is None else load_teacher(args.imitate)
+    except (ConfigError, OSError) as err:
+        sys.exit(f"results_ceiling: {args.imitate}: {err}")
+    target = "the tracker" if teacher is None else f"the best policy of {args.imitate}"
     for run_dir in args.runs:
         try:
             exp, ckpt = load_run(run_dir)
-            c = ceiling(exp, ckpt, args.episodes)
+            c = ceiling(exp, ckpt, args.episodes, teacher)
         except (ConfigError, OSError) as err:
             sys.exit(f"results_ceiling: {run_dir}: {err}")
         metrics = run_dir / "metrics.json"
@@ -97,9 +159,10 @@ def main(argv: list[str] | None = None) -> None:
         )
         found = "" if searched is None else f"; the run's search: last-500 {searched:.3f}"
         k = ckpt["pipeline"]["index"].numel()
+        own = "" if teacher is None else f"; the teacher's policy: {c['teacher_reward']:.3f}"
         print(
-            f"{run_dir} ({exp.features.name} k={k}): linear imitation of the tracker: R^2 "
-            f"{c['r2']:.3f}, reward {c['reward']:.3f} (|w| {c['norm']:.2f}){found}"
+            f"{run_dir} ({exp.features.name} k={k}): linear imitation of {target}: R^2 "
+            f"{c['r2']:.3f}, reward {c['reward']:.3f} (|w| {c['norm']:.2f}){found}{own}"
         )
 
 

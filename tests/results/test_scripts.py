@@ -67,6 +67,32 @@ def test_ceiling_reads_a_train_py_run(tmp_path):
     assert "linear imitation of the tracker: R^2" in out and "the run's search" in out
 
 
+def test_ceiling_imitates_the_best_policy_of_a_driving_force_run(tmp_path):
+    """--imitate: the target is a driving-force run's best policy; imitating it with its own
+    features is exact (R^2 1) and plays as the teacher does."""
+
+    def train(name: str, *extra: str) -> Path:
+        cmd = [sys.executable, "train.py", "experiment=smoke", "task.image_size=5", *extra]
+        cmd += ["logging.figures=false", f"hydra.run.dir={tmp_path / name}"]
+        subprocess.run([*cmd, f"paths.outputs={tmp_path}"], cwd=ROOT, check=True)
+        return tmp_path / name
+
+    teacher = train("teacher", "features=driving_force", "rl.episodes=12")
+    student = train("student", *TINY)
+    script = [sys.executable, "benchmarks/results_ceiling.py", str(teacher), str(student)]
+    script += ["--imitate", str(teacher), "--episodes", "16"]
+    out = subprocess.run(script, cwd=ROOT, check=True, capture_output=True, text=True).stdout
+    own, other = out.strip().splitlines()
+    assert f"linear imitation of the best policy of {teacher}: R^2 1.000" in own
+    played, teacher_played = (float(own.split(t)[1].split()[0]) for t in ("reward ", "policy: "))
+    assert played == pytest.approx(teacher_played, abs=1e-6)
+    assert other.startswith(f"{student} (sfa k=") and "the teacher's policy" in other
+    wrong = subprocess.run(
+        [*script[:-4], "--imitate", str(student)], cwd=ROOT, text=True, capture_output=True
+    )
+    assert wrong.returncode != 0 and "must be a driving-force run" in wrong.stderr
+
+
 def test_results_hsfa_prints_what_train_py_wrote(tmp_path):
     """results_hsfa.py runs train.py per size (its own process, peak RSS from wait4) and
     prints the job's metrics.json."""
