@@ -31,6 +31,7 @@ from pathlib import Path
 import torch
 import yaml
 from hydra import compose, initialize_config_dir
+from omegaconf import open_dict
 
 from torch_sfa.errors import ConfigError
 from torch_sfa.experiment import Experiment, build, checkpoint
@@ -46,7 +47,9 @@ def load_run(run_dir: Path) -> tuple[Experiment, dict]:
     overrides = yaml.safe_load((run_dir / ".hydra" / "overrides.yaml").read_text()) or []
     overrides = [o for o in overrides if not o.split("=", 1)[0].lstrip("+~").startswith("hydra")]
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        cfg = compose("config", overrides=[*overrides, f"paths.output_dir={run_dir}"])
+        cfg = compose("config", overrides=overrides)
+    with open_dict(cfg):  # not an override: a multirun job's dir name has = and ,
+        cfg.paths.output_dir = str(run_dir)
     exp = build(cfg)
     ckpt = checkpoint.load(run_dir / checkpoint.FILENAME)
     diff = checkpoint.config_diff(ckpt["config"], exp.config)
