@@ -16,11 +16,12 @@ from torch_sfa.layers.temporal import FirstFeatures
 from .conftest import compose_cfg
 
 PRESETS = ("beyond_cartpole", "beyond_pong_hard", "beyond_pong_easy")
-#: the temporal policy input each preset appends: features.deltas or features.velocities
+#: the temporal policy input each preset appends (features.deltas or features.velocities);
+#: None: the plain stack (beyond_pong_easy: its 6 slowest features, features=sfa_k6)
 PRESET_INPUT = {
     "beyond_cartpole": Difference,
     "beyond_pong_hard": DifferenceSFA,
-    "beyond_pong_easy": Difference,
+    "beyond_pong_easy": None,
 }
 
 
@@ -41,10 +42,15 @@ def test_beyond_presets_compose_and_build_with_their_baseline(preset, baseline):
     if baseline:
         assert exp.features.name == "driving_force" and exp.features.source == "driving_force"
     else:
-        assert exp.features.source == "frames" and exp.features.name == "sfa"
+        assert exp.features.source == "frames" and exp.features.name.startswith("sfa")
+    temporal = PRESET_INPUT[preset]
+    if temporal is None:  # the whole state against the 6 slowest features
+        assert exp.features.k == ("all" if baseline else 6)
+        assert exp.features.stack is None if baseline else exp.features.stack(0) is not None
+        return
     # the baseline sees the state's differences, or their slow features, too
     last = exp.features.stack(0)[-1]
-    assert isinstance(last, PRESET_INPUT[preset])
+    assert isinstance(last, temporal)
     assert exp.features.deltas == isinstance(last, Difference)
 
 
