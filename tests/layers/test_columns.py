@@ -24,6 +24,8 @@ def test_columns_are_differentiable_and_saved():
     loaded = Columns([0, 2])
     loaded.load_state_dict(state)
     assert loaded.indices.tolist() == [1, 3]
+    with pytest.raises(ValueError, match="index 3 needs at least 4"):  # the loaded indices
+        loaded(torch.zeros(2, 3))
 
 
 @pytest.mark.parametrize("indices", [[], [0, 0], [-1], [1.0], [True]])

@@ -26,9 +26,15 @@ class Columns(nn.Module):
         if min(idx) < 0 or len(set(idx)) != len(idx):
             raise ArgumentError("Columns", "indices", indices, "must be distinct and >= 0")
         self.register_buffer("indices", torch.tensor(idx, dtype=torch.long))
+        self._largest = max(idx)  # a plain int: no device sync per forward
+        self.register_load_state_dict_post_hook(Columns._loaded)
+
+    @staticmethod
+    def _loaded(module: Columns, incompatible_keys: object) -> None:
+        module._largest = int(module.indices.max())
 
     def forward(self, x: Tensor) -> Tensor:
-        largest = int(self.indices.max())
+        largest = self._largest
         if x.shape[-1] <= largest:
             raise ValueError(
                 f"Columns: index {largest} needs at least {largest + 1} features (dim -1), "
