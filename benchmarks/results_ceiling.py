@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -63,7 +64,7 @@ def ceiling(
     exp: Experiment,
     ckpt: dict,
     episodes: int,
-    teacher: tuple[Experiment, dict, int] | None = None,
+    teacher: Teacher | None = None,
 ) -> dict[str, float]:
     """R^2 of the least-squares fit of the target (the tracker, or ``teacher``'s best policy)
     on the run's features, and the mean reward of the fitted linear policy."""
@@ -88,12 +89,16 @@ def ceiling(
         ball_y, paddle_y = df[:, names.index("ball_y")], df[:, names.index("paddle_y")]
         target = (ball_y - paddle_y) / exp.task.params.paddle_speed  # the policy clamps
     else:
-        teacher_features, w_teacher = _teacher_policy(exp, *teacher)
-        tf = teacher_features(data.driving_force.to(exp.device))
-        tf = _with_bias(tf.reshape(-1, teacher_features.out_features).double(), teacher[0])
+        if teacher.exp.task.params != exp.task.params:
+            why = "is a run of another task setting"
+            raise ConfigError("--imitate", teacher.exp.task.name, why)
+        w_teacher = teacher.center.to(exp.device)
+        tf = teacher.features(data.driving_force.to(exp.device))
+        tf = _with_bias(tf.reshape(-1, teacher.features.out_features).double(), teacher.exp)
         target = tf @ w_teacher.double()
+        # on this run's episodes, beside the fitted policy
         result["teacher_reward"] = _play(
-            exp, teacher_features, w_teacher, episodes, "driving_force"
+            exp, teacher.features, w_teacher, episodes, "driving_force"
         )
     a = _with_bias(f, exp)
     w = torch.linalg.lstsq(a, target[:, None]).solution[:, 0]
@@ -107,8 +112,18 @@ def _with_bias(f: torch.Tensor, exp: Experiment) -> torch.Tensor:
     return torch.cat([f, torch.ones_like(f[:, :1])], 1) if exp.rl.bias else f
 
 
-def load_teacher(run_dir: Path) -> tuple[Experiment, dict, int]:
-    """A driving-force run, its checkpoint and its best run (highest last-500 mean)."""
+@dataclass(frozen=True)
+class Teacher:
+    """A driving-force run: its Experiment, fitted features and the FEM center of its best
+    run (the highest last-500 mean)."""
+
+    exp: Experiment
+    features: torch.nn.Module
+    center: torch.Tensor
+
+
+def load_teacher(run_dir: Path) -> Teacher:
+    """The `Teacher` of a driving-force run directory (its features restored once)."""
     teacher, ckpt = load_run(run_dir)
     if teacher.features.source != "driving_force":
         why = "must be a driving-force run (features.source=driving_force)"
@@ -116,15 +131,9 @@ def load_teacher(run_dir: Path) -> tuple[Experiment, dict, int]:
     per_run = json.loads((run_dir / "metrics.json").read_text()).get("run_last500_reward")
     if not per_run:
         raise ConfigError("--imitate", str(run_dir), "its metrics.json has no run_last500_reward")
-    return teacher, ckpt, max(range(len(per_run)), key=per_run.__getitem__)
-
-
-def _teacher_policy(exp: Experiment, teacher: Experiment, ckpt: dict, best: int) -> tuple:
-    """The teacher's fitted features and the FEM center of its run ``best``."""
-    if teacher.task.params != exp.task.params:
-        raise ConfigError("--imitate", teacher.task.name, "is a run of another task setting")
-    w = ckpt["rl"]["optimizer"]["center"][best].to(exp.device)
-    return restore_features(teacher, ckpt["pipeline"]), w
+    best = max(range(len(per_run)), key=per_run.__getitem__)
+    center = ckpt["rl"]["optimizer"]["center"][best]
+    return Teacher(teacher, restore_features(teacher, ckpt["pipeline"]), center)
 
 
 def _play(exp: Experiment, features, w: torch.Tensor, episodes: int, source: str) -> float:
