@@ -12,3 +12,5 @@ walk:                # the SFA phase's random walk (torch_sfa.envs.RandomWalk se
   rate: null         # its defaults 0.3 / 0.3 / 0.05, an Ornstein-Uhlenbeck force that visits
   noise: null        # many angles before the pole falls)
   retarget_prob: null
+  aim_prob: null     # torch_sfa.envs.BalancingWalk: the share of episodes in which a fixed
+  aim_spread: null   # controller holds the pole, pushed by the walk's action x aim_spread (0.5)

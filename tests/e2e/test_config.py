@@ -229,10 +229,20 @@ def test_cartpole_size_checked():
         validate(compose_cfg(["task=cartpole", "task.width=0"]))
 
 
-def test_cartpole_cannot_aim():
-    with pytest.raises(ConfigError, match=r"^task\.walk\.aim_prob=0\.5.*only Pong"):
-        validate(compose_cfg(["task=cartpole", "task.walk.aim_prob=0.5"]))
-    validate(compose_cfg(["task=cartpole", "task.walk.aim_prob=0"]))  # 0: the plain walk
+def test_cartpole_aims_by_balancing():
+    """On cart-pole ``task.walk.aim_prob`` / ``aim_spread`` are the `BalancingWalk`'s."""
+    from torch_sfa.envs import BalancingWalk
+
+    cfg = compose_cfg(["task=cartpole", "task.walk.aim_prob=0.5", "task.walk.aim_spread=0.3"])
+    walk = validate(cfg).task.walk
+    assert walk.aimer is BalancingWalk and dict(walk.aimed) == {"aim_prob": 0.5, "aim_spread": 0.3}
+    assert isinstance(walk.make(0), BalancingWalk)
+    plain = validate(compose_cfg(["task=cartpole", "task.walk.aim_prob=0"])).task.walk
+    assert not isinstance(plain.make(0), BalancingWalk)  # 0: the plain walk
+    with pytest.raises(ConfigError, match=r"^task\.walk\.aim_prob=1\.5"):
+        validate(compose_cfg(["task=cartpole", "task.walk.aim_prob=1.5"]))
+    with pytest.raises(ConfigError, match=r"^task\.walk\.aim_spread=-1"):
+        validate(compose_cfg(["task=cartpole", "task.walk.aim_prob=1", "task.walk.aim_spread=-1"]))
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="CUDA is present here")

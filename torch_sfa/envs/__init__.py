@@ -12,6 +12,7 @@ fits on.
 from .action_maps import BoxActions, DiscreteActions
 from .aimed_walk import AimedWalk
 from .ale_pong import ALE_PONG, AlePong, AlePongParams
+from .balancing_walk import BALANCE_GAINS, BalancingWalk
 from .base import ENV_OPTIONS, VectorEnv
 from .cartpole import CARTPOLE, CartPole, CartPoleState
 from .collect import Collected, RandomWalk, collect
@@ -24,6 +25,7 @@ from .registry import TASKS, get_dynamics, make_env, task_names
 
 __all__ = [
     "ALE_PONG",
+    "BALANCE_GAINS",
     "CARTPOLE",
     "ENV_OPTIONS",
     "PONG",
@@ -31,6 +33,7 @@ __all__ = [
     "AimedWalk",
     "AlePong",
     "AlePongParams",
+    "BalancingWalk",
     "BoxActions",
     "CartPole",
     "CartPoleParams",

@@ -114,7 +114,7 @@ def _resume(value: Any) -> bool | Path:
 # ---------------------------------------------------------------------- builders
 def build_task(node: DictConfig) -> Task:
     """The task's env params and walk, built (so their constructors check every value)."""
-    from torch_sfa.envs import AimedWalk, RandomWalk
+    from torch_sfa.envs import AimedWalk, BalancingWalk, RandomWalk
     from torch_sfa.envs.registry import TASKS
 
     name = node.name
@@ -132,12 +132,14 @@ def build_task(node: DictConfig) -> Task:
     settings = {k: float(v) if isinstance(v, int) else v for k, v in _plain(node.walk).items()}
     aim_keys = set(inspect.signature(AimedWalk).parameters) - set(WALK_EXCLUDED)
     aimed = {k: v for k, v in settings.items() if k in aim_keys}
-    aimer = AimedWalk if name == "pong" else getattr(TASKS[name], "aimed_walk", None)
+    own = {"pong": AimedWalk, "cartpole": BalancingWalk}  # the torch tasks' aimed walks
+    aimer = own[name] if name in own else getattr(TASKS[name], "aimed_walk", None)
     if aimed.get("aim_prob") and aimer is None:
         raise ConfigError(
             "task.walk.aim_prob",
             aimed["aim_prob"],
-            "must be 0 or null: only Pong and ALE Pong have a ball to aim at",
+            f"must be 0 or null: task {name} has no aimed walk (Pong, ALE Pong and "
+            "cart-pole have one)",
         )
     walk = Walk({k: v for k, v in settings.items() if k not in aim_keys}, aimed, aimer)
     try:
