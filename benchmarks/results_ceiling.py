@@ -1,4 +1,4 @@
-"""Least-squares ceiling of a train.py Pong run: can a linear policy on its features play well?
+"""Least-squares ceiling of a train.py run: can a linear policy on its features play well?
 
 Loads a finished (or interrupted) ``python train.py task=pong ...`` run: its config from
 ``.hydra/overrides.yaml`` (composed again, and checked against the checkpoint's), its fitted
@@ -18,7 +18,9 @@ class *can* play near-optimally on these features, independent of the search.
 same task found, computed on this run's walk data through the teacher's own features. On
 Pong hard, where the tracker is no good policy, that asks whether the student's features
 can express what FEM found on the state (or on part of it, ``features.components``); the
-line also gives the teacher policy's own reward, played here on the same episodes.
+line also gives the teacher policy's own reward, played here on the same episodes. The
+imitation works on every task (cart-pole too); the tracker is Pong's. Temporal features
+(``features.deltas``) get the walk's episode starts, as in a rollout.
 """
 
 from __future__ import annotations
@@ -68,8 +70,9 @@ def ceiling(
 ) -> dict[str, float]:
     """R^2 of the least-squares fit of the target (the tracker, or ``teacher``'s best policy)
     on the run's features, and the mean reward of the fitted linear policy."""
-    if exp.task.name != "pong":
-        raise ConfigError("task.name", exp.task.name, "the tracker ceiling is defined for Pong")
+    if teacher is None and exp.task.name != "pong":
+        why = "the tracker ceiling is defined for Pong (--imitate works on every task)"
+        raise ConfigError("task.name", exp.task.name, why)
     features = restore_features(exp, ckpt["pipeline"])
     noise, features.noise_std = features.noise_std, 0.0
     data = collect_walk_data(
@@ -81,7 +84,8 @@ def ceiling(
         source=exp.features.source,
         tag="collect",
     )
-    f = features(data.inputs.to(exp.device)).reshape(-1, features.out_features).double()
+    starts = data.starts.to(exp.device)
+    f = features(data.inputs.to(exp.device), starts).reshape(-1, features.out_features).double()
     df = data.driving_force.reshape(-1, data.driving_force.shape[-1]).double().to(f.device)
     result: dict[str, float] = {}
     if teacher is None:
@@ -93,7 +97,7 @@ def ceiling(
             why = "is a run of another task setting"
             raise ConfigError("--imitate", teacher.exp.task.name, why)
         w_teacher = teacher.center.to(exp.device)
-        tf = teacher.features(data.driving_force.to(exp.device))
+        tf = teacher.features(data.driving_force.to(exp.device), starts)
         tf = _with_bias(tf.reshape(-1, teacher.features.out_features).double(), teacher.exp)
         target = tf @ w_teacher.double()
         # on this run's episodes, beside the fitted policy

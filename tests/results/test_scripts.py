@@ -93,6 +93,26 @@ def test_ceiling_imitates_the_best_policy_of_a_driving_force_run(tmp_path):
     assert wrong.returncode != 0 and "must be a driving-force run" in wrong.stderr
 
 
+def test_ceiling_imitates_on_cartpole_with_temporal_features(tmp_path):
+    """--imitate on cart-pole (the tracker is Pong's, the imitation any task's): a run on
+    the state and its differences imitating itself is exact and plays as the teacher."""
+    run = tmp_path / "teacher"
+    cmd = [sys.executable, "train.py", "task=cartpole", "experiment=smoke"]
+    cmd += ["features=driving_force", "features.deltas=true", "collect.frames=400"]
+    cmd += ["analysis.frames=200", "rl.episodes=12", "logging.figures=false"]
+    cmd += [f"hydra.run.dir={run}", f"paths.outputs={tmp_path}"]
+    subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True)
+    script = [sys.executable, "benchmarks/results_ceiling.py", str(run), "--episodes", "8"]
+    out = subprocess.run(
+        [*script, "--imitate", str(run)], cwd=ROOT, check=True, capture_output=True, text=True
+    ).stdout
+    assert f"(driving_force k=8): linear imitation of the best policy of {run}: R^2 1.000" in out
+    played, teacher_played = (float(out.split(t)[1].split()[0]) for t in ("reward ", "policy: "))
+    assert played == pytest.approx(teacher_played, abs=1e-6)
+    tracker = subprocess.run(script, cwd=ROOT, capture_output=True, text=True)
+    assert tracker.returncode != 0 and "the tracker ceiling is defined for Pong" in tracker.stderr
+
+
 def test_results_hsfa_prints_what_train_py_wrote(tmp_path):
     """results_hsfa.py runs train.py per size (its own process, peak RSS from wait4) and
     prints the job's metrics.json."""

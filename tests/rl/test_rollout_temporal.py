@@ -91,3 +91,28 @@ def test_a_bare_module_with_a_reservoir_steps_per_episode():
             total += float(reward[0])
             done = bool(term[0] | trunc[0])
         assert abs(float(result.returns[0, i]) - total) < 1e-4
+
+
+@pytest.mark.parametrize("kind", ["deltas", "velocities"])
+def test_policy_features_given_episode_starts_equal_each_episode_alone(kind):
+    """``PolicyFeatures(x, episode_starts)`` on a sequence of several episodes equals the
+    forward of each episode on its own (differences restart at every start), and without
+    the starts the first step after a start differs."""
+    if kind == "deltas":
+        stack = torch.nn.Sequential(
+            torch_sfa.layers.temporal.FirstFeatures(2), torch_sfa.Difference()
+        )
+    else:
+        stack = torch.nn.Sequential(_velocity_sfa())
+    feats = PolicyFeatures(stack, torch.arange(4), torch.zeros(4), torch.ones(4))
+    x = torch.randn(2, 12, 2, generator=torch.Generator().manual_seed(1)).cumsum(1)
+    starts = torch.zeros(2, 12, dtype=torch.bool)
+    starts[:, 0] = True
+    starts[0, 5] = starts[1, 3] = starts[1, 9] = True
+    got = feats(x, starts)
+    for b in range(2):
+        cuts = [*torch.nonzero(starts[b]).flatten().tolist(), 12]
+        for a, e in zip(cuts[:-1], cuts[1:]):
+            alone = feats(x[b : b + 1, a:e])[0]
+            assert torch.allclose(got[b, a:e], alone, atol=1e-6)
+    assert not torch.allclose(feats(x)[0, 5], got[0, 5])

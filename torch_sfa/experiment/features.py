@@ -60,10 +60,17 @@ class PolicyFeatures(nn.Module):
     def out_features(self) -> int:
         return int(self.index.numel())
 
-    def forward(self, x: Tensor) -> Tensor:
+    def forward(self, x: Tensor, episode_starts: Tensor | None = None) -> Tensor:
         """Whole sequences (..., T, D), or single steps (N, D) of a stack without temporal
-        layers."""
-        return self._select(self.stack(x))
+        layers. ``episode_starts`` (..., T) go to the stack's temporal layers (a difference
+        is then 0 at an episode's first step, as in a rollout); None: one episode per
+        sequence."""
+        if episode_starts is None:
+            return self._select(self.stack(x))
+        from torch_sfa.fitting import leaves
+        from torch_sfa.layers.temporal import run_with_starts
+
+        return self._select(run_with_starts(leaves(self.stack), x, episode_starts))
 
     def begin_episodes(self, n: int) -> None:
         """Start ``n`` episodes: the temporal layers' states are reset (to their state
