@@ -3,6 +3,8 @@ the reset and stay with its row while other episodes finish."""
 
 from __future__ import annotations
 
+import itertools
+
 import pytest
 import torch
 from rl_tiny_env import TinyEnv
@@ -112,7 +114,7 @@ def test_policy_features_given_episode_starts_equal_each_episode_alone(kind):
     got = feats(x, starts)
     for b in range(2):
         cuts = [*torch.nonzero(starts[b]).flatten().tolist(), 12]
-        for a, e in zip(cuts[:-1], cuts[1:]):
+        for a, e in itertools.pairwise(cuts):
             alone = feats(x[b : b + 1, a:e])[0]
             assert torch.allclose(got[b, a:e], alone, atol=1e-6)
     assert not torch.allclose(feats(x)[0, 5], got[0, 5])
