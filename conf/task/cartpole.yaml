@@ -13,4 +13,4 @@ walk:                # the SFA phase's random walk (torch_sfa.envs.RandomWalk se
   noise: null        # many angles before the pole falls)
   retarget_prob: null
   aim_prob: null     # torch_sfa.envs.BalancingWalk: the share of episodes in which a fixed
-  aim_spread: null   # controller holds the pole, pushed by the walk's action x aim_spread (0.5)
+  aim_spread: null   # controller holds the pole, pushed by the walk's action x aim_spread (1.0)

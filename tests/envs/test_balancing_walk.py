@@ -3,8 +3,44 @@
 import pytest
 import torch
 
-from torch_sfa.envs import BALANCE_GAINS, BalancingWalk, CartPole, Pong, RandomWalk, collect
+from torch_sfa.envs import (
+    BALANCE_GAINS,
+    BalancingWalk,
+    CartPole,
+    CartPoleParams,
+    Pong,
+    RandomWalk,
+    collect,
+)
 from torch_sfa.errors import ArgumentError
+
+
+def linearised_cartpole(p: CartPoleParams) -> tuple[torch.Tensor, torch.Tensor]:
+    """Euler-discretised (A, B) of the cart-pole at the upright pole, state (theta, omega,
+    x, v), input the action (force = max_force x action), from the equations of motion of
+    `torch_sfa.envs.cartpole.derivatives` with sin theta = theta, cos theta = 1."""
+    total, mp, ell = p.cart_mass + p.pole_mass, p.pole_mass, p.pole_half_length
+    den = ell * (4.0 / 3.0 * total - mp)
+    a = torch.zeros(4, 4, dtype=torch.float64)
+    b = torch.zeros(4, 1, dtype=torch.float64)
+    a[0, 1] = a[2, 3] = 1.0
+    a[1, 0], b[1, 0] = total * p.gravity / den, -p.max_force / den
+    a[3, 0], b[3, 0] = -mp * ell * a[1, 0] / total, (p.max_force - mp * ell * b[1, 0]) / total
+    return torch.eye(4, dtype=torch.float64) + p.dt * a, p.dt * b
+
+
+def test_the_gains_are_the_lqr_gains_and_stabilise_the_linearised_pole():
+    ad, bd = linearised_cartpole(CartPoleParams())
+    q = torch.diag(torch.tensor([1.0, 0.1, 1.0, 0.1], dtype=torch.float64))
+    r = torch.ones(1, 1, dtype=torch.float64)
+    pp = q.clone()
+    for _ in range(20000):  # the discrete Riccati iteration, to convergence
+        k = torch.linalg.solve(r + bd.T @ pp @ bd, bd.T @ pp @ ad)
+        pp = q + ad.T @ pp @ (ad - bd @ k)
+    gains = torch.tensor(BALANCE_GAINS, dtype=torch.float64)
+    torch.testing.assert_close(gains, -k[0], atol=6e-4, rtol=0)  # a = gains . state
+    closed = ad + bd @ gains[None]
+    assert torch.linalg.eigvals(closed).abs().max() < 1  # stable
 
 
 def test_the_controller_alone_holds_every_pole_for_the_whole_episode():

@@ -25,10 +25,12 @@ from .checks import check_number
 from .collect import RandomWalk
 
 #: the balancing controller: action = GAINS . (theta, omega, x, v), in action units (the
-#: force is ``max_force`` x action) per rad, rad/s, m and m/s. A stable linear
-#: state feedback for PyBrain's cart-pole with the default params (all gains positive:
-#: the cart drives under the leaning pole, and towards the side it left from to return).
-BALANCE_GAINS = (2.0, 0.4, 0.2, 0.3)
+#: force is ``max_force`` x action) per rad, rad/s, m and m/s. The discrete LQR gains
+#: (Q = diag(1, 0.1, 1, 0.1), R = 1, the Riccati iteration to convergence) of PyBrain's
+#: cart-pole with the default params, linearised at the upright pole (Euler steps of
+#: ``dt``). All positive: the cart drives under the leaning pole, and towards the side it
+#: left from to return.
+BALANCE_GAINS = (3.317, 0.872, 0.7, 0.708)
 
 
 class BalancingWalk:
@@ -53,7 +55,7 @@ class BalancingWalk:
         walk: RandomWalk,
         *,
         aim_prob: float = 0.0,
-        aim_spread: float = 0.5,
+        aim_spread: float = 1.0,
         seed: int | None = None,
     ) -> None:
         check_number("BalancingWalk", "aim_prob", aim_prob, maximum=1.0)
