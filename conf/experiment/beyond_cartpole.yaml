@@ -1,21 +1,24 @@
 # @package _global_
-# Issue 15, cart-pole 50x10 at the thesis budget (100 runs x 5000 episodes): the thesis
-# stack (features=sfa), the policy on all 32 slow features and their time differences
-# (features.deltas with k: all, 64 inputs). A linear readout of those gives the pole's
-# angular velocity at r 0.92; of the 8 slowest and their differences, 0.12 (docs/results.md).
+# Issue 15, cart-pole 50x10 at the thesis budget (100 runs x 5000 episodes): the SFA-phase
+# walk holds the pole in every episode (task.walk.aim_prob=1, torch_sfa.envs.BalancingWalk),
+# and the policy sees the 16 slowest features of the thesis stack and their time
+# differences (features=sfa_k16 with features.deltas: 32 inputs). Under the plain walk the
+# pole falls within a dozen steps, and no image method learns (docs/results.md, section 5).
 # Baseline: the same preset with features=driving_force (the true state and its
-# differences: features.deltas applies to it too).
+# differences, standardized on the same walk: features.deltas applies to it too).
 #   python train.py experiment=beyond_cartpole
 #   python train.py experiment=beyond_cartpole features=driving_force
-# Not run at this budget yet (docs/results.md, "Temporal features (issue 15)").
+# Measured at 20 x 2000 (section 5's budget), not at this one: docs/results.md, "Cart-pole
+# from pixels: a walk that holds the pole".
 defaults:
   - override /task: cartpole
-  - override /features: sfa
+  - override /features: sfa_k16
 task:
   width: 50
   height: 10
+  walk:
+    aim_prob: 1.0
 features:
-  k: all
   deltas: true
 rl:
   runs: 100

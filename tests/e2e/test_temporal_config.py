@@ -52,6 +52,11 @@ def test_beyond_presets_compose_and_build_with_their_baseline(preset, baseline):
     last = exp.features.stack(0)[-1]
     assert isinstance(last, temporal)
     assert exp.features.deltas == isinstance(last, Difference)
+    if preset == "beyond_cartpole":  # both on the walk that holds the pole
+        assert dict(exp.task.walk.aimed) == {"aim_prob": 1.0}
+        if not baseline:
+            first = exp.features.stack(0)[-2]
+            assert isinstance(first, FirstFeatures) and first.k == 16
 
 
 def test_temporal_sfa_places_the_layer():
