@@ -95,8 +95,16 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--rw-rate", type=float, help="task.walk.rate")
     p.add_argument("--rw-noise", type=float, help="task.walk.noise")
     p.add_argument("--rw-retarget", type=float, help="task.walk.retarget_prob")
-    p.add_argument("--aim-prob", type=float, help="task.walk.aim_prob (pong; 0: plain walk)")
-    p.add_argument("--aim-spread", type=float, help="task.walk.aim_spread (units)")
+    p.add_argument(
+        "--aim-prob",
+        type=float,
+        help="task.walk.aim_prob (pong: balls returned, cartpole: episodes held; 0: plain)",
+    )
+    p.add_argument(
+        "--aim-spread",
+        type=float,
+        help="task.walk.aim_spread (pong: aim offset in units, cartpole: the push)",
+    )
     p.add_argument("--layers", type=int, help="features.stack.layers")
     p.add_argument("--out-features", type=int, help="features.stack.out_features")
     p.add_argument("--seed", type=int, help="seed (data, noise and walks derive from it)")

@@ -54,7 +54,7 @@ def test_sfa_tables_print_the_sfa_phase_of_train_py(tmp_path, capsys, threads):
 
 def test_sfa_tables_refuse_a_bad_override_naming_its_key(capsys):
     with pytest.raises(SystemExit, match="task.walk.aim_prob"):
-        _script("results_sfa_tables").main(["--task", "cartpole", "--aim-prob", "0.2"])
+        _script("results_sfa_tables").main(["--task", "cartpole", "--aim-prob", "1.5"])
 
 
 def test_ceiling_reads_a_train_py_run(tmp_path):

@@ -8,8 +8,8 @@ that it "include most possible state transitions" (section 3.2); those of a pole
 is being held are among them, and a random force never reaches them. ``BalancingWalk``
 is cart-pole's counterpart of Pong's ``AimedWalk``: on a fraction ``aim_prob`` of the
 episodes it holds the pole with a fixed linear controller on the true state, pushed by
-the random walk's action scaled by ``aim_spread``, so the pole sways, the cart wanders
-and the pole sometimes falls. The other episodes are the random walk's.
+the random walk's action scaled by ``aim_spread``, so the pole sways and the cart
+wanders (a strong push can still tip it over). The other episodes are the random walk's.
 """
 
 from __future__ import annotations
