@@ -64,13 +64,14 @@ class PolicyFeatures(nn.Module):
         """Whole sequences (..., T, D), or single steps (N, D) of a stack without temporal
         layers. ``episode_starts`` (..., T) go to the stack's temporal layers (a difference
         is then 0 at an episode's first step, as in a rollout); None: one episode per
-        sequence."""
-        if episode_starts is None:
-            return self._select(self.stack(x))
+        sequence. A stack without temporal layers ignores them (its own forward runs)."""
         from torch_sfa.fitting import leaves
         from torch_sfa.layers.temporal import run_with_starts
 
-        return self._select(run_with_starts(leaves(self.stack), x, episode_starts))
+        layers = leaves(self.stack) if episode_starts is not None else []
+        if not any(getattr(m, "takes_episode_starts", False) for m in layers):
+            return self._select(self.stack(x))
+        return self._select(run_with_starts(layers, x, episode_starts))
 
     def begin_episodes(self, n: int) -> None:
         """Start ``n`` episodes: the temporal layers' states are reset (to their state
