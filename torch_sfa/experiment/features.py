@@ -66,10 +66,10 @@ class PolicyFeatures(nn.Module):
         is then 0 at an episode's first step, as in a rollout); None: one episode per
         sequence. A stack without temporal layers ignores them (its own forward runs)."""
         from torch_sfa.fitting import leaves
-        from torch_sfa.layers.temporal import run_with_starts
+        from torch_sfa.layers.temporal import run_with_starts, takes_starts
 
         layers = leaves(self.stack) if episode_starts is not None else []
-        if not any(getattr(m, "takes_episode_starts", False) for m in layers):
+        if not takes_starts(layers):
             return self._select(self.stack(x))
         return self._select(run_with_starts(layers, x, episode_starts))
 

@@ -226,11 +226,12 @@ def stack_outputs(stack: nn.Module, x: Tensor, starts: Tensor | None = None) -> 
     """The stack's outputs (eval mode); a stack with temporal layers gets the episode
     starts (`torch_sfa.fitting.run_layers`), as in `torch_sfa.fit` and the rollouts."""
     from torch_sfa.fitting import leaves, run_layers
+    from torch_sfa.layers.temporal import takes_starts
 
     with torch.no_grad():
         stack.eval()
         layers = leaves(stack)
-        if starts is None or not any(getattr(m, "takes_episode_starts", False) for m in layers):
+        if starts is None or not takes_starts(layers):
             return stack(x)
         return run_layers(layers, x, starts)[0]
 

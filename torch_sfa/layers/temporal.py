@@ -57,6 +57,7 @@ __all__ = [
     "FirstFeatures",
     "is_temporal",
     "step_layers",
+    "takes_starts",
     "run_with_starts",
 ]
 
@@ -420,6 +421,12 @@ class EpisodeStepper:
         if self.layers is None:
             return self.module(x)
         return step_layers(self.layers, x, self.states, rows, self.episodes)[0]
+
+
+def takes_starts(layers: Sequence[nn.Module]) -> bool:
+    """Whether any of ``layers`` reads episode starts (``takes_episode_starts``): only then
+    does a sequence need `run_with_starts` instead of the stack's own forward."""
+    return any(getattr(m, "takes_episode_starts", False) for m in layers)
 
 
 def run_with_starts(layers: Sequence[nn.Module], x: Tensor, starts: Tensor | None) -> Tensor:
