@@ -21,7 +21,7 @@ from torch import Tensor
 from torch_sfa.seeding import seeded_generator
 
 from .base import VectorEnv
-from .checks import check_number
+from .checks import check_dynamics, check_number
 from .collect import RandomWalk
 from .pong import PONG, intercept_y
 
@@ -68,10 +68,7 @@ class AimedWalk:
         self.was_approaching = torch.zeros(num_envs, device=device, dtype=torch.bool)
 
     def __call__(self, obs: Tensor, env: VectorEnv) -> Tensor:
-        dynamics = getattr(env, "dynamics", None)
-        if dynamics is not PONG:
-            got = getattr(dynamics, "name", type(env).__name__)
-            raise TypeError(f"AimedWalk: aims at Pong's ball (env.dynamics is PONG), got {got}")
+        check_dynamics("AimedWalk", env, PONG, "aims at Pong's ball")
         action = self.walk(obs, env)
         b, device, dtype = env.num_envs, env.device, env.dtype
         if self.aiming is None or self.aiming.shape[0] != b or self.aiming.device != device:

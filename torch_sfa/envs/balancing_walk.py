@@ -21,7 +21,7 @@ from torch_sfa.seeding import seeded_generator
 
 from .base import VectorEnv
 from .cartpole import CARTPOLE
-from .checks import check_number
+from .checks import check_dynamics, check_number
 from .collect import RandomWalk
 
 #: the balancing controller: action = GAINS . (theta, omega, x, v), in action units (the
@@ -70,12 +70,7 @@ class BalancingWalk:
         self.balancing = torch.zeros(num_envs, device=device, dtype=torch.bool)
 
     def __call__(self, obs: Tensor, env: VectorEnv) -> Tensor:
-        dynamics = getattr(env, "dynamics", None)
-        if dynamics is not CARTPOLE:
-            got = getattr(dynamics, "name", type(env).__name__)
-            raise TypeError(
-                f"BalancingWalk: balances cart-pole's pole (env.dynamics is CARTPOLE), got {got}"
-            )
+        check_dynamics("BalancingWalk", env, CARTPOLE, "balances cart-pole's pole")
         action = self.walk(obs, env)
         b, device = env.num_envs, env.device
         if (

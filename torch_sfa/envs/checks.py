@@ -81,3 +81,12 @@ def check_active(owner: str, active: Any, num_envs: int, device: torch.device) -
         why = f"must be a bool tensor of shape ({num_envs},)"
         raise ArgumentError(owner, "active", f"{active.dtype} {tuple(active.shape)}", why)
     return active
+
+
+def check_dynamics(owner: str, env: Any, dynamics: Any, does: str) -> None:
+    """Refuse an env that does not run ``dynamics`` (a walk that reads one task's state):
+    a TypeError "owner: does (env.dynamics is NAME), got <the env's task>"."""
+    found = getattr(env, "dynamics", None)
+    if found is not dynamics:
+        got = getattr(found, "name", type(env).__name__)
+        raise TypeError(f"{owner}: {does} (env.dynamics is {dynamics.name.upper()}), got {got}")
