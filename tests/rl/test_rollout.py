@@ -72,6 +72,22 @@ def test_bad_shapes():
         rollout(env, feats, torch.zeros(R, P, 3), 5, source="pixels")
 
 
+def test_non_finite_features_are_refused_naming_the_step_and_env():
+    steps = []
+
+    def features(x):  # env 4's features overflow at step 2
+        f = x[:, :2].clone()
+        if len(steps) == 2:
+            f[4, 1] = float("inf")
+        steps.append(1)
+        return f
+
+    env = TinyEnv(torch.full((R * P,), 9), STARTS)
+    with pytest.raises(ValueError, match=r"not finite \(NaN or inf\) at step 2 of env 4"):
+        rollout(env, features, torch.zeros(R, P, 3), 5)
+    assert env.stepped.tolist() == [2] * (R * P)  # refused before the policy acts on it
+
+
 def test_real_pong():
     envs = pytest.importorskip("torch_sfa.envs")
     try:

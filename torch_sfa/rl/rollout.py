@@ -70,7 +70,7 @@ def rollout(
 
     Raises:
         ValueError: params not ``(R, P, n)``, ``env.num_envs != R * P``, an unknown
-            ``source`` or ``max_steps < 1``.
+            ``source``, ``max_steps < 1``, or features that are not finite.
 
     Examples:
         ```python
@@ -116,6 +116,7 @@ def rollout(
                 raise ValueError(
                     f"rollout: features must map ({m}, D) to ({m}, k), got {tuple(f.shape)}"
                 )
+            _check_finite(f, idx, steps)
             if policy is None:
                 policy = _default_policy(f.shape[1], n)
             action = torch.zeros(N, dtype=f.dtype, device=device)
@@ -129,6 +130,18 @@ def rollout(
                 break
             idx = active.nonzero().squeeze(1)
     return RolloutResult(returns.reshape(R, P), lengths.reshape(R, P), steps)
+
+
+def _check_finite(f: Tensor, idx: Tensor, step: int) -> None:
+    """Refuse non-finite features: a policy would turn them into NaN actions."""
+    bad = ~torch.isfinite(f).all(1)
+    if bool(bad.any()):
+        env = int(idx[bad.nonzero()[0, 0]])
+        raise ValueError(
+            f"rollout: the features are not finite (NaN or inf) at step {step} of env {env}: "
+            "the features module diverges on this observation (e.g. a polynomial SFA stack "
+            "fitted without input noise, on a frame unlike its training data)"
+        )
 
 
 def _stepper(features: Any, n: int) -> Callable[[Tensor, Tensor | None], Tensor]:
