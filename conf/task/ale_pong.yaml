@@ -11,6 +11,8 @@ max_pool: true
 sticky: 0.25         # ALE's repeat_action_probability (v5 default)
 max_steps: 500       # agent steps per episode: the fitness is the score in the first 500
                      # steps (2000 frames) of a game; null: the whole game to 21 points
+resize_mode: bilinear  # how the playfield becomes image_size: bilinear (antialiased) | area |
+                     # max (block maxima: the ball keeps its full brightness)
 vectorization: sync  # sync | async (Gymnasium vector env; async: one process per env)
 time_frame: false
 walk:                # the SFA phase's random walk: a uniform random action in [-1, 1]

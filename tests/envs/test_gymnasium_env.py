@@ -97,6 +97,13 @@ def test_frames_grayscale_crop_resize_against_references():
     blocks = luma(raw).reshape(3, 6, 4, 5, 4).mean((2, 4))
     assert np.allclose(obs.numpy(), blocks, atol=1e-6)
     env.close()
+
+    env = make(crop=(0, 0, 24, 20), resize=(6, 5), resize_mode="max")  # 4x4 blocks
+    obs, _ = env.reset()
+    raw = np.stack(env.envs.call("_obs"))
+    blocks = luma(raw).reshape(3, 6, 4, 5, 4).max((2, 4))
+    assert np.allclose(obs.numpy(), blocks, atol=1e-6)
+    env.close()
     with pytest.raises(ArgumentError, match="resize_mode"):
         make(resize=(6, 5), resize_mode="nearest")
 

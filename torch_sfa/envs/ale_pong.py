@@ -34,6 +34,7 @@ from torch_sfa.errors import ArgumentError
 from .action_maps import DiscreteActions
 from .checks import check_int, check_number
 from .gym_task import GymTask
+from .gymnasium_env import RESIZE_MODES
 
 GAME = "ALE/Pong-v5"
 #: (top, left, height, width) of the playfield in ALE's 210 x 160 screen
@@ -63,7 +64,8 @@ class AlePongParams:
     ``frame_skip`` (emulator frames per agent step) with ``max_pool`` over its last two;
     ``sticky``: ALE's ``repeat_action_probability``; ``max_steps``: agent steps per episode
     (None: the whole game, up to ALE's 108,000 emulator frames); ``vectorization``:
-    "sync" or "async" (Gymnasium's vector envs)."""
+    "sync" or "async" (Gymnasium's vector envs); ``resize_mode``: how the playfield is
+    brought to ``image_size`` (`GymnasiumEnv`'s: bilinear, area or max)."""
 
     image_size: int | None = None
     frame_skip: int = 4
@@ -71,6 +73,7 @@ class AlePongParams:
     sticky: float = 0.25
     max_steps: int | None = None
     vectorization: str = "sync"
+    resize_mode: str = "bilinear"
 
     def __post_init__(self) -> None:
         own = "AlePongParams"
@@ -82,6 +85,9 @@ class AlePongParams:
             check_int(own, "max_steps", self.max_steps, 1)
         if self.vectorization not in ("sync", "async"):
             raise ArgumentError(own, "vectorization", self.vectorization, "must be sync or async")
+        if self.resize_mode not in RESIZE_MODES:
+            why = f"must be one of {RESIZE_MODES}"
+            raise ArgumentError(own, "resize_mode", self.resize_mode, why)
 
 
 def frame_shape(params: AlePongParams) -> tuple[int, int]:
@@ -137,6 +143,7 @@ def make(params: AlePongParams, num_envs: int, **options: Any) -> Any:
         max_pool=params.max_pool,
         max_steps=params.max_steps,
         vectorization=params.vectorization,
+        resize_mode=params.resize_mode,
         name="ALE Pong",
         **options,
     )

@@ -19,7 +19,9 @@ recorded into ``info``); then on the whole batch in torch: to float in ``[0, 1]`
 ``crop`` ``(top, left, height, width)`` (torchvision's order), ``resize`` with
 antialiasing: ``resize_mode="bilinear"`` (torchvision's and Pillow's antialiased bilinear)
 or ``"area"`` (pixel-area averages, OpenCV's ``INTER_AREA`` as in Gymnasium's
-``AtariPreprocessing``; block means for integer factors, and cheaper).
+``AtariPreprocessing``; block means for integer factors, and cheaper) or ``"max"`` (the
+brightest pixel of each block, ``adaptive_max_pool2d``: a small bright object, such as
+Pong's ball, keeps its full contrast instead of being averaged into the background).
 
 ``active``: Gymnasium vector envs step every env, so an inactive env is still stepped
 (with its mapped action) underneath, and its outputs are held: same frame and driving
@@ -45,6 +47,7 @@ from .checks import HALF_DTYPES, check_action, check_active, check_dtype, check_
 
 #: ITU-R BT.601 luma weights (torchvision's ``rgb_to_grayscale``, ALE's grayscale)
 LUMA = (0.299, 0.587, 0.114)
+RESIZE_MODES = ("bilinear", "area", "max")
 EXTRA = 'pip install -e ".[atari]" (gymnasium, ale-py)'
 
 
@@ -88,8 +91,8 @@ class GymnasiumEnv:
         grayscale: convert colour frames by ITU-R 601 luma.
         crop: ``(top, left, height, width)`` in the env's pixels, before the resize.
         resize: ``(height, width)`` of the frames, antialiased.
-        resize_mode: ``"bilinear"`` (antialiased, as torchvision and Pillow) or ``"area"``
-            (pixel-area averages, OpenCV's ``INTER_AREA``).
+        resize_mode: ``"bilinear"`` (antialiased, as torchvision and Pillow), ``"area"``
+            (pixel-area averages, OpenCV's ``INTER_AREA``) or ``"max"`` (block maxima).
         frame_skip: env steps per agent step.
         max_pool: the frame is the max of the last two of the skipped steps (with
             ``frame_skip``: the standard Atari preprocessing; set the env's own frame skip
@@ -150,8 +153,8 @@ class GymnasiumEnv:
             max_steps = check_int(owner, "max_steps", max_steps, 1)
         if vectorization not in ("sync", "async"):
             raise ArgumentError(owner, "vectorization", vectorization, "must be sync or async")
-        if resize_mode not in ("bilinear", "area"):
-            raise ArgumentError(owner, "resize_mode", resize_mode, "must be bilinear or area")
+        if resize_mode not in RESIZE_MODES:
+            raise ArgumentError(owner, "resize_mode", resize_mode, f"must be one of {RESIZE_MODES}")
         self.resize_mode = resize_mode
         self.driving_force_names = tuple(str(n) for n in driving_force_names)
         if driving_force is None and self.driving_force_names:
@@ -276,6 +279,8 @@ class GymnasiumEnv:
             img = x[:, None] if x.ndim == 3 else x.permute(0, 3, 1, 2)
             if self.resize_mode == "area":
                 img = F.interpolate(img, self._resize, mode="area")
+            elif self.resize_mode == "max":
+                img = F.adaptive_max_pool2d(img, self._resize)
             else:
                 img = F.interpolate(img, self._resize, mode="bilinear", antialias=True)
             x = img[:, 0] if x.ndim == 3 else img.permute(0, 2, 3, 1)
