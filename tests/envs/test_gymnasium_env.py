@@ -91,19 +91,13 @@ def test_frames_grayscale_crop_resize_against_references():
     assert 0.0 <= float(obs.min()) and float(obs.max()) <= 1.0
     env.close()
 
-    env = make(crop=(0, 0, 24, 20), resize=(6, 5), resize_mode="area")  # 4x4 blocks
-    obs, _ = env.reset()
-    raw = np.stack(env.envs.call("_obs"))
-    blocks = luma(raw).reshape(3, 6, 4, 5, 4).mean((2, 4))
-    assert np.allclose(obs.numpy(), blocks, atol=1e-6)
-    env.close()
-
-    env = make(crop=(0, 0, 24, 20), resize=(6, 5), resize_mode="max")  # 4x4 blocks
-    obs, _ = env.reset()
-    raw = np.stack(env.envs.call("_obs"))
-    blocks = luma(raw).reshape(3, 6, 4, 5, 4).max((2, 4))
-    assert np.allclose(obs.numpy(), blocks, atol=1e-6)
-    env.close()
+    for mode, reduce in (("area", np.mean), ("max", np.max)):  # 4x4 blocks: means, maxima
+        env = make(crop=(0, 0, 24, 20), resize=(6, 5), resize_mode=mode)
+        obs, _ = env.reset()
+        raw = np.stack(env.envs.call("_obs"))
+        blocks = reduce(luma(raw).reshape(3, 6, 4, 5, 4), axis=(2, 4))
+        assert np.allclose(obs.numpy(), blocks, atol=1e-6)
+        env.close()
     with pytest.raises(ArgumentError, match="resize_mode"):
         make(resize=(6, 5), resize_mode="nearest")
 
