@@ -4,6 +4,9 @@
 # and the policy sees the 16 slowest features of the thesis stack and their time
 # differences (features=sfa_k16 with features.deltas: 32 inputs). Under the plain walk the
 # pole falls within a dozen steps, and no image method learns (docs/results.md, section 5).
+# Each sampled policy is judged on the mean of 2 episodes (rl.episodes_per_sample): the
+# fitness of one episode depends much on its start, and the 33-parameter search drifts on
+# that noise.
 # Baseline: the same preset with features=driving_force (the true state and its
 # differences, standardized on the same walk: features.deltas applies to it too).
 #   python train.py experiment=beyond_cartpole
@@ -23,4 +26,5 @@ features:
 rl:
   runs: 100
   episodes: 5000
+  episodes_per_sample: 2
   checkpoint_every: 20
