@@ -90,7 +90,7 @@ class GymnasiumEnv:
         actions: a `DiscreteActions` / `BoxActions` (None: ``default_action_map``).
         grayscale: convert colour frames by ITU-R 601 luma.
         crop: ``(top, left, height, width)`` in the env's pixels, before the resize.
-        resize: ``(height, width)`` of the frames, antialiased.
+        resize: ``(height, width)`` of the frames (how: ``resize_mode``).
         resize_mode: ``"bilinear"`` (antialiased, as torchvision and Pillow), ``"area"``
             (pixel-area averages, OpenCV's ``INTER_AREA``) or ``"max"`` (block maxima).
         frame_skip: env steps per agent step.
