@@ -67,12 +67,12 @@ def test_seeded_walks_repeat_and_episodes_truncate():
     assert torch.equal(a.frames, b.frames) and torch.equal(a.driving_force, b.driving_force)
     assert a.episode_starts[:, [0, 30, 60]].all() and a.episode_starts.sum() == 9
     assert not torch.equal(a.frames, walk(1).frames)
+    assert set(a.rewards.unique().tolist()) <= {-1.0, 0.0, 1.0}
     env = make_env("ale_pong", 3, seed=0, image_size=20, max_steps=30, resize_mode="max")
     brightest = collect(env, 70, RandomWalk(rate=1.0, noise=0.0, retarget_prob=0.2, seed=1))
     env.close()  # the same walk; block maxima are at least the bilinear averages' maxima
     assert torch.equal(brightest.driving_force, a.driving_force)
     assert bool((brightest.frames.amax(-1) >= a.frames.amax(-1) - 1e-6).all())
-    assert set(a.rewards.unique().tolist()) <= {-1.0, 0.0, 1.0}
 
 
 def test_params_are_checked():

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from torch_sfa.errors import ArgumentError
+from torch_sfa.layers.arguments import check_choice
 
 from .action_maps import DiscreteActions
 from .checks import check_int, check_number
@@ -85,9 +86,7 @@ class AlePongParams:
             check_int(own, "max_steps", self.max_steps, 1)
         if self.vectorization not in ("sync", "async"):
             raise ArgumentError(own, "vectorization", self.vectorization, "must be sync or async")
-        if self.resize_mode not in RESIZE_MODES:
-            why = f"must be one of {RESIZE_MODES}"
-            raise ArgumentError(own, "resize_mode", self.resize_mode, why)
+        check_choice(own, "resize_mode", self.resize_mode, RESIZE_MODES)
 
 
 def frame_shape(params: AlePongParams) -> tuple[int, int]:

@@ -41,6 +41,7 @@ import torch.nn.functional as F
 from torch import Tensor
 
 from torch_sfa.errors import ArgumentError
+from torch_sfa.layers.arguments import check_choice
 
 from .action_maps import ActionMap, default_action_map
 from .checks import HALF_DTYPES, check_action, check_active, check_dtype, check_int
@@ -153,9 +154,7 @@ class GymnasiumEnv:
             max_steps = check_int(owner, "max_steps", max_steps, 1)
         if vectorization not in ("sync", "async"):
             raise ArgumentError(owner, "vectorization", vectorization, "must be sync or async")
-        if resize_mode not in RESIZE_MODES:
-            raise ArgumentError(owner, "resize_mode", resize_mode, f"must be one of {RESIZE_MODES}")
-        self.resize_mode = resize_mode
+        self.resize_mode = check_choice(owner, "resize_mode", resize_mode, RESIZE_MODES)
         self.driving_force_names = tuple(str(n) for n in driving_force_names)
         if driving_force is None and self.driving_force_names:
             why = "name columns of a driving_force function, and none was given"
