@@ -45,6 +45,8 @@ rl:
   episodes_per_sample: 1   # episodes each sampled vector plays (side by side, different starts);
                            # its fitness is their mean.  rl.episodes counts every episode and
                            # must be a multiple of popsize x episodes_per_sample
+  common_starts: false     # the samples of a search in one generation play from the same
+                           # episodes_per_sample starts (common random numbers)
   bias: true               # LinearPolicy bias term
   max_steps: null          # rollout step cap; null = the task's max_steps
   checkpoint_every: 5      # generations between checkpoints (also at the end, on Ctrl-C and SIGTERM)

@@ -197,6 +197,7 @@ def test_a_restart_check_shorter_than_the_window_names_restart_after():
         ("features.source=pixels", "features.source"),
         ("features.select=fastest", "features.select"),
         ("task.time_frame=maybe", "task.time_frame"),
+        ("rl.common_starts=sometimes", "rl.common_starts"),
         ("rl.episode=5", "rl.episode"),  # without +: Hydra refuses it itself
     ],
 )

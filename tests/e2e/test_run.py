@@ -236,6 +236,37 @@ def test_episodes_per_sample_plays_each_vector_several_times(tiny, monkeypatch):
         torch.testing.assert_close(fitness, mean)
 
 
+def test_common_starts_give_a_search_one_start_per_episode_slot(tiny, monkeypatch):
+    """rl.common_starts: each generation's rollout gets start groups in which env
+    (run r, sample p, episode e) is group r * episodes_per_sample + e, so every sample of a
+    search plays its e-th episode from the same start; off, the rollout gets none."""
+    import torch_sfa.rl as rl
+    from torch_sfa.experiment.rl_phase import common_start_groups
+    from torch_sfa.experiment.schema import RlConfig
+
+    expected = [0, 1, 0, 1, 0, 1, 2, 3, 2, 3, 2, 3]  # 2 runs, popsize 3, 2 episodes each
+    assert common_start_groups(RlConfig(2, 12, 3, 2)).tolist() == expected
+    seen, real_rollout = [], rl.rollout
+
+    def spy_rollout(env, features, params, *args, **kwargs):
+        groups = kwargs.get("start_groups")
+        seen.append(None if groups is None else groups.tolist())
+        if groups is not None:  # the env really starts the groups alike
+            env.reset(seed=kwargs["seed"], start_groups=groups)
+            force = env.driving_force.view(2, 3, 2, -1)
+            assert (force == force[:, :1]).all() and not (force == force[:, :, :1]).all()
+        return real_rollout(env, features, params, *args, **kwargs)
+
+    monkeypatch.setattr(rl, "rollout", spy_rollout)
+    extra = ("rl.episodes_per_sample=2", "rl.episodes=12")
+    shared = run(tiny(*extra, "rl.common_starts=true"))
+    assert seen == [expected, expected]
+    seen.clear()
+    plain = run(tiny(*extra))
+    assert seen == [None, None] and shared["final_reward"] != plain["final_reward"]
+    assert run(tiny(*extra, "rl.common_starts=true"))["reward_curve"] == shared["reward_curve"]
+
+
 def test_episodes_per_sample_resumes_exactly(tiny):
     extra = ("rl.episodes_per_sample=2", "rl.episodes=12")
     full = run(tiny(*extra, name="full"))

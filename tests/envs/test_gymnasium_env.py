@@ -230,3 +230,20 @@ def test_async_workers_give_the_sync_results():
             assert torch.equal(sync.driving_force, workers.driving_force)
     finally:
         sync.close(), workers.close()
+
+
+def test_start_groups_seed_the_envs_of_a_group_alike():
+    """Env i is seeded with seed + group i: a group's envs start as one, and as the env a
+    plain reset seeds with that seed (env ``group`` of it); without a seed it is refused."""
+    grouped, plain = make(n=4), make(n=4)
+    try:
+        obs, _ = grouped.reset(seed=10, start_groups=torch.tensor([1, 1, 0, 3]))
+        ref, _ = plain.reset(seed=10)
+        torch.testing.assert_close(obs, ref[[1, 1, 0, 3]], rtol=0, atol=0)
+        assert not torch.equal(ref[0], ref[1])
+        with pytest.raises(ArgumentError, match="start_groups"):
+            grouped.reset(seed=None, start_groups=torch.zeros(4, dtype=torch.long))
+        with pytest.raises(ArgumentError, match="start_groups"):
+            grouped.reset(seed=0, start_groups=torch.zeros(3, dtype=torch.long))
+    finally:
+        grouped.close(), plain.close()

@@ -101,3 +101,18 @@ def test_real_pong():
     torch.testing.assert_close(res.returns, res2.returns)
     frames = rollout(env, torch.nn.Flatten(), torch.zeros(R, P, 101), 5, seed=2)
     assert frames.returns.shape == (R, P)
+
+
+def test_start_groups_give_a_group_one_start():
+    """One policy for all: the episodes of a start group play alike (cart-pole's dynamics
+    are deterministic given the start), other groups and a plain reset differ."""
+    from torch_sfa.envs import CartPole
+
+    params = torch.tensor([1.0, 0.4, 0.2, 0.3, 0.0]).expand(R, P, 5)  # a pole-holding policy
+    groups = torch.tensor([0, 0, 0, 1, 1, 1])  # each search's samples share a start
+    env = CartPole(R * P, max_steps=200, seed=0)
+    shared = rollout(env, None, params, 200, source="driving_force", seed=4, start_groups=groups)
+    assert (shared.returns == shared.returns[:, :1]).all()
+    assert shared.returns[0, 0] != shared.returns[1, 0]
+    plain = rollout(env, None, params, 200, source="driving_force", seed=4)
+    assert not (plain.returns == plain.returns[:, :1]).all()

@@ -16,7 +16,14 @@ from torch import Tensor
 
 from torch_sfa.seeding import seeded_generator
 
-from .checks import HALF_DTYPES, check_action, check_active, check_dtype, check_int
+from .checks import (
+    HALF_DTYPES,
+    check_action,
+    check_active,
+    check_dtype,
+    check_int,
+    check_start_groups,
+)
 from .dynamics import Dynamics, batch_size, cat_state, put_state, take_state, where_state
 
 
@@ -158,11 +165,21 @@ class VectorEnv:
 
     # -------------------------------------------------------------------- API
     @torch.no_grad()
-    def reset(self, seed: int | None = None) -> tuple[Tensor, dict[str, Tensor]]:
-        """Start a new episode in every environment; ``seed`` reseeds the generator."""
+    def reset(
+        self, seed: int | None = None, *, start_groups: Tensor | None = None
+    ) -> tuple[Tensor, dict[str, Tensor]]:
+        """Start a new episode in every environment; ``seed`` reseeds the generator.
+
+        ``start_groups``: optional ``(B,)`` int64 group ids in ``[0, G)``; the envs of a
+        group start from one state (G fresh states are drawn, one per group), so policies
+        played in one group face the same start (common random numbers)."""
         if seed is not None:
             self.generator.manual_seed(int(seed))
-        self._state = self._fresh(self.num_envs)
+        if start_groups is None:
+            self._state = self._fresh(self.num_envs)
+        else:
+            groups = check_start_groups(f"{self.name}.reset", start_groups, self.num_envs)
+            self._state = take_state(self._fresh(int(groups.max()) + 1), groups.to(self.device))
         self._frame = self._draw(self._state)
         self._prev = self._frame
         starts = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)

@@ -45,6 +45,7 @@ from torch_sfa.layers.arguments import check_choice
 
 from .action_maps import ActionMap, default_action_map
 from .checks import HALF_DTYPES, check_action, check_active, check_dtype, check_int
+from .checks import check_start_groups as check_groups
 
 #: ITU-R BT.601 luma weights (torchvision's ``rgb_to_grayscale``, ALE's grayscale)
 LUMA = (0.299, 0.587, 0.114)
@@ -303,13 +304,25 @@ class GymnasiumEnv:
         return f.to(self.compute_dtype)
 
     @torch.no_grad()
-    def reset(self, seed: int | None = None) -> tuple[Tensor, dict[str, Tensor]]:
+    def reset(
+        self, seed: int | None = None, *, start_groups: Tensor | None = None
+    ) -> tuple[Tensor, dict[str, Tensor]]:
         """Start a new episode in every env; ``seed`` (or, on the first reset, the
-        constructor's) seeds env i with ``seed + i``."""
+        constructor's) seeds env i with ``seed + i``. ``start_groups`` (``(B,)`` group ids,
+        as ``VectorEnv.reset``): env i is seeded with ``seed + start_groups[i]`` instead, so
+        the envs of a group start alike and draw alike (sticky actions included); it needs
+        a seed."""
         if seed is None and not self._reset_once:
             seed = self.seed
         self._reset_once = True
-        obs, info = self.envs.reset(seed=None if seed is None else int(seed))
+        if start_groups is None:
+            obs, info = self.envs.reset(seed=None if seed is None else int(seed))
+        else:
+            groups = check_groups(f"{self.name}.reset", start_groups, self.num_envs)
+            if seed is None:
+                why = "needs a seed: a group's envs start alike only when seeded alike"
+                raise ArgumentError(f"{self.name}.reset", "start_groups", "seed=None", why)
+            obs, info = self.envs.reset(seed=[int(seed) + g for g in groups.tolist()])
         self._frame = self._store(self.frames(obs))
         self._prev = self._frame
         self._force = self._forces(info)

@@ -81,6 +81,15 @@ class RlHistory:
         return torch.cat([r.float() for r in self.returns], dim=1)
 
 
+def common_start_groups(rl: RlConfig) -> Tensor:
+    """``(runs x popsize x episodes_per_sample,)`` start groups of one generation's envs:
+    env ``(r, p, e)`` is in group ``r * episodes_per_sample + e``, so the samples of a search
+    play their e-th episodes from one start and differ only by their policies."""
+    runs, pop, eps = rl.runs, rl.popsize, rl.episodes_per_sample
+    groups = torch.arange(runs * eps).view(runs, 1, eps).expand(runs, pop, eps)
+    return groups.reshape(-1)
+
+
 def _stats(optimizer: Any) -> dict[str, float]:
     stats = getattr(optimizer, "stats", None)
     if stats is None:
@@ -150,6 +159,7 @@ class RlPhase:
         self.max_steps = int(rl.max_steps or env.params.max_steps)  # build() checks one is set
         self.history = RlHistory()
         self.drift, self.learner = drift, learner
+        self.start_groups = common_start_groups(rl) if rl.common_starts else None
         self.base_params = env.params  # the world before any drift
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -231,6 +241,7 @@ class RlPhase:
                 policy=self.policy,
                 source=self.source,
                 seed=derive_seed(self.seed, "rollout", g),
+                start_groups=self.start_groups,
             )
         seconds = time.perf_counter() - t0
         returns = result.returns.detach().to(samples.dtype)

@@ -277,6 +277,7 @@ class RlConfig:
     episodes: int = 500
     popsize: int = 10
     episodes_per_sample: int = 1
+    common_starts: bool = False
     bias: bool = True
     max_steps: int | None = None
     checkpoint_every: int = 5

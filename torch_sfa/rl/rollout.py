@@ -36,6 +36,7 @@ def rollout(
     policy: Callable[[Tensor, Tensor], Tensor] | None = None,
     source: str = "frames",
     seed: int | None = None,
+    start_groups: Tensor | None = None,
 ) -> RolloutResult:
     """Run one episode per parameter vector of ``params`` (R, P, n) in ``env``.
 
@@ -64,6 +65,8 @@ def rollout(
             `LinearPolicy`.
         source: ``"frames"`` or ``"driving_force"``, what ``features`` reads.
         seed: the env's reset seed.
+        start_groups: optional ``(R * P,)`` group ids handed to ``env.reset``: the
+            episodes of a group start from the same state (``VectorEnv.reset``).
 
     Returns:
         A `RolloutResult`.
@@ -100,7 +103,10 @@ def rollout(
     feat = _stepper(features, N)
     device = getattr(env, "device", params.device)
     with torch.no_grad():
-        obs, _ = env.reset(seed=seed)
+        if start_groups is None:
+            obs, _ = env.reset(seed=seed)
+        else:
+            obs, _ = env.reset(seed=seed, start_groups=start_groups)
         active = torch.ones(N, dtype=torch.bool, device=device)
         idx = torch.arange(N, device=device)  # the active episodes
         returns = torch.zeros(N, dtype=torch.float64, device=device)
