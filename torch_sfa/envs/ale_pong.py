@@ -29,13 +29,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from torch_sfa.errors import ArgumentError
 from torch_sfa.layers.arguments import check_choice
 
 from .action_maps import DiscreteActions
 from .checks import check_int, check_number
 from .gym_task import GymTask
-from .gymnasium_env import RESIZE_MODES
+from .gymnasium_env import RESIZE_MODES, VECTORIZATIONS
 
 GAME = "ALE/Pong-v5"
 #: (top, left, height, width) of the playfield in ALE's 210 x 160 screen
@@ -84,8 +83,7 @@ class AlePongParams:
         check_number(own, "sticky", self.sticky, maximum=1.0)
         if self.max_steps is not None:
             check_int(own, "max_steps", self.max_steps, 1)
-        if self.vectorization not in ("sync", "async"):
-            raise ArgumentError(own, "vectorization", self.vectorization, "must be sync or async")
+        check_choice(own, "vectorization", self.vectorization, VECTORIZATIONS)
         check_choice(own, "resize_mode", self.resize_mode, RESIZE_MODES)
 
 

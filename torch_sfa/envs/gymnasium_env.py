@@ -50,6 +50,7 @@ from .checks import check_start_groups as check_groups
 #: ITU-R BT.601 luma weights (torchvision's ``rgb_to_grayscale``, ALE's grayscale)
 LUMA = (0.299, 0.587, 0.114)
 RESIZE_MODES = ("bilinear", "area", "max")
+VECTORIZATIONS = ("sync", "async")
 EXTRA = 'pip install -e ".[atari]" (gymnasium, ale-py)'
 
 
@@ -153,8 +154,7 @@ class GymnasiumEnv:
         frame_skip = check_int(owner, "frame_skip", frame_skip, 1)
         if max_steps is not None:
             max_steps = check_int(owner, "max_steps", max_steps, 1)
-        if vectorization not in ("sync", "async"):
-            raise ArgumentError(owner, "vectorization", vectorization, "must be sync or async")
+        check_choice(owner, "vectorization", vectorization, VECTORIZATIONS)
         self.resize_mode = check_choice(owner, "resize_mode", resize_mode, RESIZE_MODES)
         self.driving_force_names = tuple(str(n) for n in driving_force_names)
         if driving_force is None and self.driving_force_names:
