@@ -4,7 +4,8 @@
 # and the policy sees the 16 slowest features of the thesis stack and their time
 # differences (features=sfa_k16 with features.deltas: 32 inputs). Under the plain walk the
 # pole falls within a dozen steps, and no image method learns (docs/results.md, section 5).
-# Each sampled policy is judged on the mean of 2 episodes (rl.episodes_per_sample): the
+# Each sampled policy is judged on the mean of 2 episodes (rl.episodes_per_sample), and the
+# samples of a search in one generation play from the same 2 starts (rl.common_starts): the
 # fitness of one episode depends much on its start, and the 33-parameter search drifts on
 # that noise.
 # Baseline: the same preset with features=driving_force (the true state and its
@@ -27,4 +28,5 @@ rl:
   runs: 100
   episodes: 5000
   episodes_per_sample: 2
+  common_starts: true
   checkpoint_every: 20

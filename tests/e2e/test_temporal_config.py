@@ -54,7 +54,7 @@ def test_beyond_presets_compose_and_build_with_their_baseline(preset, baseline):
     assert exp.features.deltas == isinstance(last, Difference)
     if preset == "beyond_cartpole":  # both on the walk that holds the pole
         assert dict(exp.task.walk.aimed) == {"aim_prob": 1.0}
-        assert exp.rl.episodes_per_sample == 2  # for both: the same search
+        assert exp.rl.episodes_per_sample == 2 and exp.rl.common_starts  # both: one search
         if not baseline:
             first = exp.features.stack(0)[-2]
             assert isinstance(first, FirstFeatures) and first.k == 16
