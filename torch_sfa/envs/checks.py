@@ -84,10 +84,10 @@ def check_active(owner: str, active: Any, num_envs: int, device: torch.device) -
 
 
 def check_start_groups(owner: str, groups: Any, num_envs: int) -> Tensor:
-    """A ``(B,)`` integer tensor of start-group ids in ``[0, B)`` (on the CPU or any device)."""
+    """A ``(B,)`` int32 / int64 tensor of start-group ids in ``[0, B)``, returned as int64."""
     groups = torch.as_tensor(groups)
     if tuple(groups.shape) != (num_envs,) or groups.dtype not in (torch.int32, torch.int64):
-        why = f"must be an int64 tensor of shape ({num_envs},)"
+        why = f"must be an int64 (or int32) tensor of shape ({num_envs},)"
         raise ArgumentError(owner, "start_groups", f"{groups.dtype} {tuple(groups.shape)}", why)
     if num_envs and (int(groups.min()) < 0 or int(groups.max()) >= num_envs):
         why = f"must hold group ids in [0, {num_envs})"

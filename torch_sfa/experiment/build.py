@@ -375,7 +375,7 @@ def build_optimizer(node: DictConfig, runs: int, seed: int) -> tuple[OptimizerFa
 def _hparams(cfg: DictConfig, task: Task, features: Features, optimizer: str) -> dict[str, Any]:
     """The values a sweep compares: the main knobs plus every key set on the command line."""
     keys = ["seed", "features.k", "rl.runs", "rl.episodes", "rl.popsize", "rl.episodes_per_sample"]
-    keys += ["task.time_frame"]
+    keys += ["rl.common_starts", "task.time_frame"]
     keys += ["task.image_size", "task.paddle_speed"] if task.name == "pong" else []
     keys += ["task.width", "task.height"] if task.name == "cartpole" else []
     out: dict[str, Any] = {"task": task.name, "features": features.name, "optimizer": optimizer}
