@@ -267,8 +267,9 @@ def test_common_starts_give_a_search_one_start_per_episode_slot(tiny, monkeypatc
     assert run(tiny(*extra, "rl.common_starts=true"))["reward_curve"] == shared["reward_curve"]
 
 
-def test_episodes_per_sample_resumes_exactly(tiny):
-    extra = ("rl.episodes_per_sample=2", "rl.episodes=12")
+@pytest.mark.parametrize("common_starts", ["false", "true"])
+def test_episodes_per_sample_resumes_exactly(tiny, common_starts):
+    extra = ("rl.episodes_per_sample=2", "rl.episodes=12", f"rl.common_starts={common_starts}")
     full = run(tiny(*extra, name="full"))
     stopped = run(tiny(*extra, "rl.stop_after_episodes=6", name="part"))
     assert stopped["interrupted"] and stopped["episodes_done"] == 6
