@@ -4,11 +4,13 @@ Loads a finished (or interrupted) ``python train.py task=pong ...`` run: its con
 ``.hydra/overrides.yaml`` (composed again, and checked against the checkpoint's), its fitted
 policy features from ``checkpoint.pt`` (``torch_sfa.experiment.checkpoint.load``,
 ``weights_only=True``) and its ``metrics.json``. On the run's own SFA-phase training data
-(collected again: the same seed gives the same frames) it fits, by least squares, the
-deadbeat tracker ``(ball_y - paddle_y) / paddle_speed`` (unclamped; linear in the driving
-force, where it scores 10 of 10 on Pong easy) on the k policy features, then plays
-``--episodes`` episodes with that fixed linear policy. The reward tells whether the policy
-class *can* play near-optimally on these features, independent of the search.
+(collected again: the same seed gives the same frames) it fits, by least squares, a
+tracker (`tracker`: on Pong the deadbeat ``(ball_y - paddle_y) / paddle_speed``, unclamped,
+linear in the driving force, where it scores 10 of 10 on Pong easy; on ALE Pong the paddle
+to the ball's RAM height, fitted on the frames with the ball in play) on the k policy
+features, then plays ``--episodes`` episodes with that fixed linear policy. The reward
+tells whether the policy class *can* play well on these features, independent of the
+search; on a driving-force run the fit is the tracker itself.
 
     python train.py task=pong features.k=32 rl.runs=1 rl.episodes=10
     python benchmarks/results_ceiling.py outputs/runs/<that run>
@@ -19,8 +21,8 @@ same task found, computed on this run's walk data through the teacher's own feat
 Pong hard, where the tracker is no good policy, that asks whether the student's features
 can express what FEM found on the state (or on part of it, ``features.components``); the
 line also gives the teacher policy's own reward, played here on the same episodes. The
-imitation works on every task (cart-pole too); the tracker is Pong's. Temporal features
-(``features.deltas``) get the walk's episode starts, as in a rollout.
+imitation works on every task (cart-pole too); the tracker is Pong's and ALE Pong's.
+Temporal features (``features.deltas``) get the walk's episode starts, as in a rollout.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ import yaml
 from hydra import compose, initialize_config_dir
 from omegaconf import open_dict
 
+from torch_sfa.envs.ale_pong import PADDLE_TO_BALL, PIXELS_PER_ACTION
 from torch_sfa.errors import ConfigError
 from torch_sfa.experiment import Experiment, build, checkpoint
 from torch_sfa.experiment.sfa_phase import collect_walk_data, restore_features
@@ -43,6 +46,9 @@ from torch_sfa.rl import rollout
 from torch_sfa.seeding import derive_seed
 
 ROOT = Path(__file__).resolve().parents[1]
+#: the tasks with a tracker (`tracker`)
+TRACKED_TASKS = ("pong", "ale_pong")
+TRACKER_WHY = "the tracker ceiling is defined for Pong and ALE Pong (--imitate works on every task)"
 
 
 def load_run(run_dir: Path) -> tuple[Experiment, dict]:
@@ -70,9 +76,8 @@ def ceiling(
 ) -> dict[str, float]:
     """R^2 of the least-squares fit of the target (the tracker, or ``teacher``'s best policy)
     on the run's features, and the mean reward of the fitted linear policy."""
-    if teacher is None and exp.task.name != "pong":
-        why = "the tracker ceiling is defined for Pong (--imitate works on every task)"
-        raise ConfigError("task.name", exp.task.name, why)
+    if teacher is None and exp.task.name not in TRACKED_TASKS:  # before the long work
+        raise ConfigError("task.name", exp.task.name, TRACKER_WHY)
     features = restore_features(exp, ckpt["pipeline"])
     noise, features.noise_std = features.noise_std, 0.0
     data = collect_walk_data(
@@ -88,10 +93,9 @@ def ceiling(
     f = features(data.inputs.to(exp.device), starts).reshape(-1, features.out_features).double()
     df = data.driving_force.reshape(-1, data.driving_force.shape[-1]).double().to(f.device)
     result: dict[str, float] = {}
+    rows = torch.ones(f.shape[0], dtype=torch.bool, device=f.device)
     if teacher is None:
-        names = exp.task.driving_force_names
-        ball_y, paddle_y = df[:, names.index("ball_y")], df[:, names.index("paddle_y")]
-        target = (ball_y - paddle_y) / exp.task.params.paddle_speed  # the policy clamps
+        target, rows = tracker(exp.task.name, exp.task.params, exp.task.driving_force_names, df)
     else:
         if teacher.exp.task.params != exp.task.params:
             why = "is a run of another task setting"
@@ -104,12 +108,32 @@ def ceiling(
         result["teacher_reward"] = _play(
             exp, teacher.features, w_teacher, episodes, "driving_force"
         )
-    a = _with_bias(f, exp)
+    a, target = _with_bias(f, exp)[rows], target[rows]
     w = torch.linalg.lstsq(a, target[:, None]).solution[:, 0]
     r2 = 1 - ((a @ w - target) ** 2).mean() / target.var(correction=0)
     features.noise_std = noise  # play with the features the RL phase had
     reward = _play(exp, features, w, episodes, exp.features.source)
     return {**result, "r2": float(r2), "reward": reward, "norm": float(w.norm())}
+
+
+def tracker(
+    task: str, params: object, names: tuple[str, ...], df: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The tracking controller's action on driving-force rows ``df`` (N, D), and the rows
+    where it is defined.
+
+    Pong: the deadbeat ``(ball_y - paddle_y) / paddle_speed`` on every row. ALE Pong: the
+    paddle to the ball's height, ``(paddle_y + PADDLE_TO_BALL - ball_y) / PIXELS_PER_ACTION``
+    (up is positive; `torch_sfa.envs.ale_pong`'s constants), on the rows with the ball in
+    play (out of play its RAM y is 0, not a position)."""
+    col = {name: df[:, i] for i, name in enumerate(names)}
+    if task == "pong":
+        rows = torch.ones_like(col["ball_y"], dtype=torch.bool)
+        return (col["ball_y"] - col["paddle_y"]) / params.paddle_speed, rows  # the policy clamps
+    if task == "ale_pong":
+        target = (col["paddle_y"] + PADDLE_TO_BALL - col["ball_y"]) / PIXELS_PER_ACTION
+        return target, col["ball_in_play"] > 0
+    raise ConfigError("task.name", task, TRACKER_WHY)
 
 
 def _with_bias(f: torch.Tensor, exp: Experiment) -> torch.Tensor:

@@ -67,6 +67,28 @@ def test_ceiling_reads_a_train_py_run(tmp_path):
     assert "linear imitation of the tracker: R^2" in out and "the run's search" in out
 
 
+def test_ceiling_tracker_on_ale_pong_moves_the_paddle_to_the_ball_in_play():
+    """ALE Pong's tracker: up (positive) when the ball is above the paddle's middle (a
+    smaller RAM y), zero where it is level, and defined only where the ball is in play."""
+    from torch_sfa.envs.ale_pong import DRIVING_FORCE_NAMES, PADDLE_TO_BALL
+
+    module = _script("results_ceiling")
+    #   ball_x, ball_y, paddle_y, opponent_y, in play
+    df = torch.tensor(
+        [
+            [100.0, 100.0 + PADDLE_TO_BALL, 100.0, 50.0, 1.0],  # level: no move
+            [100.0, 80.0, 100.0, 50.0, 1.0],  # ball 27 pixels higher: up
+            [100.0, 150.0, 100.0, 50.0, 1.0],  # ball lower: down
+            [0.0, 0.0, 100.0, 50.0, 0.0],  # out of play
+        ]
+    )
+    target, rows = module.tracker("ale_pong", None, DRIVING_FORCE_NAMES, df)
+    assert rows.tolist() == [True, True, True, False]
+    assert target[0] == 0 and target[1] > 1 and target[2] < -1
+    with pytest.raises(module.ConfigError, match="task.name"):
+        module.tracker("cartpole", None, ("theta", "omega", "x", "v"), df[:, :4])
+
+
 def test_ceiling_imitates_the_best_policy_of_a_driving_force_run(tmp_path):
     """--imitate: the target is a driving-force run's best policy; imitating it with its own
     features is exact (R^2 1) and plays as the teacher does."""
