@@ -43,3 +43,14 @@ def test_tiny_runs(tmp_path, features):
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert set(metrics["correlation"]) == set(ale_pong.DRIVING_FORCE_NAMES)
     assert metrics["env_steps"] > 0
+
+
+@pytest.mark.parametrize("features", ["sfa_k16", "driving_force", "pca"])
+def test_ale_pong_rl_preset_is_the_measured_recipe_for_every_input(features):
+    """experiment=ale_pong_rl (with its baselines on the command line) composes to the
+    config of docs/results.md's session-18 sweep, key for key."""
+    measured = ["task=ale_pong", f"features={features}", "rl.runs=3", "rl.episodes=1500"]
+    expected = compose_cfg([*measured, "rl.common_starts=true"])
+    extra = [] if features == "sfa_k16" else [f"features={features}"]
+    assert compose_cfg(["experiment=ale_pong_rl", *extra]) == expected
+    assert expected.features.name == features and expected.task.name == "ale_pong"
