@@ -32,6 +32,7 @@ import json
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import torch
 import yaml
@@ -117,7 +118,7 @@ def ceiling(
 
 
 def tracker(
-    task: str, params: object, names: tuple[str, ...], df: torch.Tensor
+    task: str, params: Any, names: tuple[str, ...], df: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """The tracking controller's action on driving-force rows ``df`` (N, D), and the rows
     where it is defined.
