@@ -47,8 +47,6 @@ from torch_sfa.rl import rollout
 from torch_sfa.seeding import derive_seed
 
 ROOT = Path(__file__).resolve().parents[1]
-#: the tasks with a tracker (`tracker`)
-TRACKED_TASKS = ("pong", "ale_pong")
 TRACKER_WHY = "the tracker ceiling is defined for Pong and ALE Pong (--imitate works on every task)"
 
 
@@ -77,7 +75,7 @@ def ceiling(
 ) -> dict[str, float]:
     """R^2 of the least-squares fit of the target (the tracker, or ``teacher``'s best policy)
     on the run's features, and the mean reward of the fitted linear policy."""
-    if teacher is None and exp.task.name not in TRACKED_TASKS:  # before the long work
+    if teacher is None and exp.task.name not in TRACKERS:  # before the long work
         raise ConfigError("task.name", exp.task.name, TRACKER_WHY)
     features = restore_features(exp, ckpt["pipeline"])
     noise, features.noise_std = features.noise_std, 0.0
@@ -117,6 +115,22 @@ def ceiling(
     return {**result, "r2": float(r2), "reward": reward, "norm": float(w.norm())}
 
 
+def _pong_tracker(params: Any, col: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+    rows = torch.ones_like(col["ball_y"], dtype=torch.bool)
+    return (col["ball_y"] - col["paddle_y"]) / params.paddle_speed, rows  # the policy clamps
+
+
+def _ale_pong_tracker(
+    params: Any, col: dict[str, torch.Tensor]
+) -> tuple[torch.Tensor, torch.Tensor]:
+    target = (col["paddle_y"] + PADDLE_TO_BALL - col["ball_y"]) / PIXELS_PER_ACTION
+    return target, col["ball_in_play"] > 0
+
+
+#: the tasks with a tracker (`tracker`)
+TRACKERS = {"pong": _pong_tracker, "ale_pong": _ale_pong_tracker}
+
+
 def tracker(
     task: str, params: Any, names: tuple[str, ...], df: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -127,14 +141,9 @@ def tracker(
     paddle to the ball's height, ``(paddle_y + PADDLE_TO_BALL - ball_y) / PIXELS_PER_ACTION``
     (up is positive; `torch_sfa.envs.ale_pong`'s constants), on the rows with the ball in
     play (out of play its RAM y is 0, not a position)."""
-    col = {name: df[:, i] for i, name in enumerate(names)}
-    if task == "pong":
-        rows = torch.ones_like(col["ball_y"], dtype=torch.bool)
-        return (col["ball_y"] - col["paddle_y"]) / params.paddle_speed, rows  # the policy clamps
-    if task == "ale_pong":
-        target = (col["paddle_y"] + PADDLE_TO_BALL - col["ball_y"]) / PIXELS_PER_ACTION
-        return target, col["ball_in_play"] > 0
-    raise ConfigError("task.name", task, TRACKER_WHY)
+    if task not in TRACKERS:
+        raise ConfigError("task.name", task, TRACKER_WHY)
+    return TRACKERS[task](params, {name: df[:, i] for i, name in enumerate(names)})
 
 
 def _with_bias(f: torch.Tensor, exp: Experiment) -> torch.Tensor:
