@@ -114,6 +114,18 @@ def test_pong_hard_is_pong_with_the_slow_paddle_and_its_walk():
     }
 
 
+def test_sfa_linear_is_the_thesis_stacks_first_layer_on_its_16_slowest():
+    """features=sfa_linear is features=sfa_k16 with one layer (Noise -> SFA, no expansion)."""
+    linear = compose_cfg(["features=sfa_linear"])
+    one_layer = compose_cfg(["features=sfa_k16", "features.stack.layers=1"])
+    assert linear.features.name == "sfa_linear" and linear.features.k == 16
+    with open_dict(one_layer):
+        one_layer.features.name = "sfa_linear"
+    assert linear == one_layer
+    stack = validate(linear).features.stack(0)
+    assert [type(m).__name__ for m in stack] == ["Noise", "SFA"]
+
+
 def test_output_dirs_are_under_outputs():
     hydra = compose_cfg(hydra=True).hydra
     assert OmegaConf.to_container(hydra.run)["dir"].startswith("${paths.outputs}/runs/")
