@@ -45,12 +45,12 @@ def test_tiny_runs(tmp_path, features):
     assert metrics["env_steps"] > 0
 
 
-@pytest.mark.parametrize("features", ["sfa_k16", "driving_force", "pca"])
+@pytest.mark.parametrize("features", ["sfa_linear", "driving_force", "pca"])
 def test_ale_pong_rl_preset_is_the_measured_recipe_for_every_input(features):
     """experiment=ale_pong_rl (with its baselines on the command line) composes to the
-    config of docs/results.md's session-18 sweep, key for key."""
+    config of docs/results.md's sweeps (sessions 18 and 19), key for key."""
     measured = ["task=ale_pong", f"features={features}", "rl.runs=3", "rl.episodes=1500"]
     expected = compose_cfg([*measured, "rl.common_starts=true"])
-    extra = [] if features == "sfa_k16" else [f"features={features}"]
+    extra = [] if features == "sfa_linear" else [f"features={features}"]
     assert compose_cfg(["experiment=ale_pong_rl", *extra]) == expected
     assert expected.features.name == features and expected.task.name == "ale_pong"

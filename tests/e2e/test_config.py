@@ -114,11 +114,11 @@ def test_pong_hard_is_pong_with_the_slow_paddle_and_its_walk():
     }
 
 
-def test_sfa_linear_is_the_thesis_stacks_first_layer_on_its_16_slowest():
-    """features=sfa_linear is features=sfa_k16 with one layer (Noise -> SFA, no expansion)."""
+def test_sfa_linear_is_the_thesis_stacks_first_layer_alone():
+    """features=sfa_linear is features=sfa with one layer (Noise -> SFA, no expansion)."""
     linear = compose_cfg(["features=sfa_linear"])
-    one_layer = compose_cfg(["features=sfa_k16", "features.stack.layers=1"])
-    assert linear.features.name == "sfa_linear" and linear.features.k == 16
+    one_layer = compose_cfg(["features=sfa", "features.stack.layers=1"])
+    assert linear.features.name == "sfa_linear" and linear.features.k == 8
     with open_dict(one_layer):
         one_layer.features.name = "sfa_linear"
     assert linear == one_layer
