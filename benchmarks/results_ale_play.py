@@ -127,8 +127,8 @@ def play(
 
 def summary(rec: Recorder, runs: int) -> list[Play]:
     """Per policy (the env's episodes in ``runs`` consecutive blocks): `Play`."""
-    r = torch.stack(rec.rewards).double()  # (T, N)
-    on = torch.stack(rec.active)
+    on = torch.stack(rec.active)  # (T, N)
+    r = torch.stack(rec.rewards).double() * on  # an ended episode's steps count for nothing
     state = torch.stack(rec.states[:-1]).double()  # what each action was chosen on
     a = torch.stack(rec.actions).double()
     col = {name: state[..., i] for name, i in COLUMNS.items()}
