@@ -33,9 +33,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a check
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from hydra import compose, initialize_config_dir  # noqa: E402
-from results_ale_pong import CONF, experiment  # noqa: E402
+from results_ale_pong import CONF, experiment, feature_source, final_policies  # noqa: E402
+from results_ceiling import tracker  # noqa: E402
 
 from torch_sfa.envs import make_env  # noqa: E402
+from torch_sfa.envs.action_maps import DiscreteActions  # noqa: E402
 from torch_sfa.envs.ale_pong import (  # noqa: E402
     DRIVING_FORCE_NAMES,
     PADDLE_TO_BALL,
@@ -43,7 +45,6 @@ from torch_sfa.envs.ale_pong import (  # noqa: E402
 )
 from torch_sfa.errors import ConfigError  # noqa: E402
 from torch_sfa.experiment import build, checkpoint  # noqa: E402
-from torch_sfa.experiment.sfa_phase import restore_features  # noqa: E402
 from torch_sfa.rl import rollout  # noqa: E402
 
 COLUMNS = {name: i for i, name in enumerate(DRIVING_FORCE_NAMES)}
@@ -56,6 +57,8 @@ REFERENCES = {
     "opponent follower": {"paddle_y": 1.0, "opponent_y": -1.0},
     "still paddle (no-op)": {},
 }
+#: the action map's bins as indices (0 down, 1 no-op, 2 up): the share of each move
+BINS = DiscreteActions((0, 1, 2))
 
 
 def reference_params(weights: dict[str, float]) -> Tensor:
@@ -132,11 +135,13 @@ def summary(rec: Recorder, runs: int) -> list[Play]:
     state = torch.stack(rec.states[:-1]).double()  # what each action was chosen on
     a = torch.stack(rec.actions).double()
     col = {name: state[..., i] for name, i in COLUMNS.items()}
-    ball = (col["paddle_y"] + PADDLE_TO_BALL - col["ball_y"]) / PIXELS_PER_ACTION
+    ball = tracker("ale_pong", None, DRIVING_FORCE_NAMES, state.flatten(0, 1))[0]
+    ball = ball.reshape(state.shape[:2])
+    bins = torch.from_numpy(BINS(a.flatten())).reshape(a.shape)
     opponent = (col["paddle_y"] - col["opponent_y"]) / PIXELS_PER_ACTION
     out = []
     for block in torch.arange(r.shape[1]).chunk(runs):
-        rb, ob, ab = r[:, block], on[:, block], a[:, block]
+        rb, ob, ab, bb = r[:, block], on[:, block], a[:, block], bins[:, block]
         keep = ob & (col["ball_in_play"][:, block] > 0)
         x = torch.stack([col[n][:, block][keep] for n in POSITIONS], -1)
         x = torch.cat([x, torch.ones_like(x[:, :1])], 1)
@@ -144,13 +149,13 @@ def summary(rec: Recorder, runs: int) -> list[Play]:
         coef = torch.linalg.lstsq(x, y[:, None]).solution[:, 0]
         resid = ((x @ coef - y) ** 2).mean()
         r2 = 1 - resid / y.var(correction=0) if y.var() > 0 else torch.tensor(float("nan"))
-        moves = tuple(float(m[ob].double().mean()) for m in (ab < -1 / 3, ab.abs() <= 1 / 3))
+        moves = tuple(float((bb[ob] == i).double().mean()) for i in range(3))
         out.append(
             Play(
                 ret=float(rb.sum(0).mean()),
                 won=float((rb > 0).sum(0).double().mean()),
                 lost=float((rb < 0).sum(0).double().mean()),
-                moves=(moves[0], moves[1], 1 - moves[0] - moves[1]),
+                moves=moves,
                 r2=float(r2),
                 coef=tuple(float(c) for c in coef[:-1]),
                 corr_ball=_corr(y, ball[:, block][keep]),
@@ -214,10 +219,8 @@ def main(argv: list[str] | None = None) -> None:
         for name, p in zip(REFERENCES, summary(rec, len(REFERENCES)), strict=True):
             print(row(name, p), flush=True)
     for run, exp, ckpt in loaded:
-        features = restore_features(exp, ckpt["pipeline"])
-        center = ckpt["rl"]["optimizer"]["center"].float()
-        source = str(getattr(exp.features.source, "value", exp.features.source))
-        rec = play(exp, features, center, args.episodes, source, args.seed)
+        features, center = final_policies(exp, ckpt)
+        rec = play(exp, features, center, args.episodes, feature_source(exp), args.seed)
         for i, p in enumerate(summary(rec, center.shape[0])):
             print(row(f"{run.name} ({exp.features.name}), run {i}", p), flush=True)
     print(

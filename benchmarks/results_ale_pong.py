@@ -61,6 +61,17 @@ def experiment(job: Path):
     return build(cfg)
 
 
+def feature_source(exp) -> str:
+    """What the run's features read: ``"frames"`` or ``"driving_force"``."""
+    return str(getattr(exp.features.source, "value", exp.features.source))
+
+
+def final_policies(exp, ckpt: dict) -> tuple[torch.nn.Module, torch.Tensor]:
+    """The run's fitted policy features and the final policy (FEM center) of each of its
+    searches, ``(R, n)``, from its checkpoint."""
+    return restore_features(exp, ckpt["pipeline"]), ckpt["rl"]["optimizer"]["center"].float()
+
+
 def in_play_correlations(exp, features) -> dict[str, float]:
     """Best |corr| of the policy's features with each driving-force column on the run's
     held-out walk, rows with the ball in play."""
@@ -91,8 +102,7 @@ def games(exp, features, params: torch.Tensor | None, episodes: int, max_steps: 
             theta = torch.zeros(1, runs, 1)
             result = rollout(env, None, theta, max_steps, policy=policy, source="driving_force")
         else:
-            source = str(getattr(exp.features.source, "value", exp.features.source))
-            result = rollout(env, features, params[None], max_steps, source=source)
+            result = rollout(env, features, params[None], max_steps, source=feature_source(exp))
     finally:
         env.close()
     return result.returns.reshape(-1)
@@ -118,9 +128,8 @@ def main(argv: list[str] | None = None) -> None:
         metrics = json.loads((job / "metrics.json").read_text())
         exp = experiment(job)
         ckpt = checkpoint.load(job / checkpoint.FILENAME)
-        features = restore_features(exp, ckpt["pipeline"])
-        center = ckpt["rl"]["optimizer"]["center"].float()
-        source = str(getattr(exp.features.source, "value", exp.features.source))
+        features, center = final_policies(exp, ckpt)
+        source = feature_source(exp)
         corr = in_play_correlations(exp, features) if source == "frames" else {}
         full = games(exp, features, center, 0, FULL_GAME, seed=123)
         if baseline is None:
