@@ -17,7 +17,8 @@ position (``--bins`` quantile bins per coordinate; the ball's out-of-play frames
 their own) and prints:
 
 - R^2 of the additive fit (near 1 when the value is such a sum);
-- each term's share of the value's variance on these frames;
+- each term's share of the value's variance on these frames (the terms are correlated, the
+  opponent following the ball, so the shares need not add up to 1);
 - the least-squares slope of each term on its own coordinates, in actions per RAM pixel
   (up is positive): the ball term on ball x and ball y (in play), the paddle's on its
   height, the opponent's on its height.
