@@ -33,7 +33,7 @@ import argparse
 import copy
 import sys
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import torch
 from PIL import Image
@@ -45,6 +45,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from results_ale_pong import experiment, feature_source, final_policies  # noqa: E402
 
 from torch_sfa.envs.ale_pong import DRIVING_FORCE_NAMES  # noqa: E402
+from torch_sfa.errors import ConfigError  # noqa: E402
 from torch_sfa.experiment import checkpoint  # noqa: E402
 from torch_sfa.experiment.sfa_phase import experiment_walk_data  # noqa: E402
 
@@ -147,18 +148,33 @@ def colour(maps: Tensor, scale: int = 8, gap: int = 2) -> Image.Image:
     return Image.fromarray((torch.cat(tiles, 1) * 255).round().byte().numpy())
 
 
-def run_maps(job: Path, bins: int) -> tuple[Tensor, list[Reading]]:
+def checked_run(job: Path) -> tuple[Any, dict]:
+    """A run's ``Experiment`` and checkpoint, refused unless it is ALE Pong on the frames.
+
+    Raises:
+        SystemExit: no run there, another task, or features that read the RAM.
+    """
+    try:
+        exp = experiment(job)
+        if exp.task.name != "ale_pong":
+            raise ConfigError("task.name", exp.task.name, "must be ale_pong")
+        if feature_source(exp) != "frames":
+            raise ConfigError("features.source", feature_source(exp), "must be frames")
+        return exp, checkpoint.load(job / checkpoint.FILENAME)
+    except (ConfigError, OSError) as err:
+        raise SystemExit(f"results_ale_weights: {job}: {err}") from err
+
+
+def run_maps(exp: Any, ckpt: dict, bins: int) -> tuple[Tensor, list[Reading]]:
     """The pixel maps (R, H, W) of a run's final policies and a `Reading` of each."""
-    exp = experiment(job)
-    if feature_source(exp) != "frames":
-        raise SystemExit(f"results_ale_weights: {job} reads the RAM, not the frames")
-    features, center = final_policies(exp, checkpoint.load(job / checkpoint.FILENAME))
+    features, center = final_policies(exp, ckpt)
     data = experiment_walk_data(exp, "analysis")
     frames = data.inputs.reshape(-1, data.inputs.shape[-1])
     force = data.driving_force.reshape(-1, data.driving_force.shape[-1]).double()
     weights, offset = affine_map(features, frames)
     k = weights.shape[1]
-    w, b = center[:, :k].double(), center[:, k].double()  # LinearPolicy's [w, b]
+    w = center[:, :k].double()  # LinearPolicy's [w, b]; b only with rl.bias
+    b = center[:, k].double() if center.shape[1] > k else torch.zeros(center.shape[0])
     pixel = weights @ w.T  # (D, R)
     value = frames.double() @ pixel + (offset @ w.T + b)  # (N, R): each policy's value
     readings = [read(value[:, r], force, bins) for r in range(w.shape[0])]
@@ -173,9 +189,7 @@ def main(argv: list[str] | None = None) -> None:
     args = ap.parse_args(argv)
     if args.bins < 2:
         sys.exit(f"results_ale_weights: --bins must be >= 2, got {args.bins}")
-    missing = [str(r) for r in args.runs if not (r / checkpoint.FILENAME).is_file()]
-    if missing:
-        sys.exit(f"results_ale_weights: no {checkpoint.FILENAME} in {', '.join(missing)}")
+    loaded = [(job, *checked_run(job)) for job in args.runs]  # all checked before the work
     torch.set_num_threads(1)
     print(
         "| run | policy | R^2 additive | share ball / paddle / opponent | ball on x, y | "
@@ -183,8 +197,8 @@ def main(argv: list[str] | None = None) -> None:
     )
     print("|---|---|---|---|---|---|---|")
     maps = []
-    for job in args.runs:
-        m, readings = run_maps(job, args.bins)
+    for job, exp, ckpt in loaded:
+        m, readings = run_maps(exp, ckpt, args.bins)
         maps.append(m)
         for r, p in enumerate(readings):
             shares = " / ".join(f"{s:.2f}" for s in p.shares)

@@ -91,5 +91,13 @@ def test_bad_arguments_are_refused_before_any_work(tmp_path):
     weights = _script("results_ale_weights")
     with pytest.raises(SystemExit, match="--bins must be >= 2"):
         weights.main([str(tmp_path), "--bins", "1"])
-    with pytest.raises(SystemExit, match=f"no checkpoint.pt in {tmp_path}"):
+    with pytest.raises(SystemExit, match=f"results_ale_weights: {tmp_path}"):
+        weights.main([str(tmp_path)])  # no run there
+    (tmp_path / ".hydra").mkdir()
+    hydra = tmp_path / ".hydra" / "overrides.yaml"
+    hydra.write_text("- task=pong\n")
+    with pytest.raises(SystemExit, match="task.name='pong': must be ale_pong"):
+        weights.main([str(tmp_path)])
+    hydra.write_text("- task=ale_pong\n- features=driving_force\n")
+    with pytest.raises(SystemExit, match="features.source='driving_force': must be frames"):
         weights.main([str(tmp_path)])
