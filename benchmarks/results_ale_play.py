@@ -33,7 +33,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a check
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from hydra import compose, initialize_config_dir  # noqa: E402
-from results_ale_pong import CONF, experiment, feature_source, final_policies  # noqa: E402
+from results_ale_pong import (  # noqa: E402
+    COLUMNS,
+    CONF,
+    checked_run,
+    feature_source,
+    final_policies,
+)
 from results_ceiling import tracker  # noqa: E402
 
 from torch_sfa.envs import make_env  # noqa: E402
@@ -43,11 +49,9 @@ from torch_sfa.envs.ale_pong import (  # noqa: E402
     PADDLE_TO_BALL,
     PIXELS_PER_ACTION,
 )
-from torch_sfa.errors import ConfigError  # noqa: E402
-from torch_sfa.experiment import build, checkpoint  # noqa: E402
+from torch_sfa.experiment import build  # noqa: E402
 from torch_sfa.rl import rollout  # noqa: E402
 
-COLUMNS = {name: i for i, name in enumerate(DRIVING_FORCE_NAMES)}
 POSITIONS = ("ball_x", "ball_y", "paddle_y", "opponent_y")
 
 #: linear policies on the RAM driving force (its columns, then a bias), in actions: up is
@@ -198,15 +202,8 @@ def main(argv: list[str] | None = None) -> None:
     args = ap.parse_args(argv)
     if args.episodes < 1:
         sys.exit(f"results_ale_play: --episodes must be >= 1, got {args.episodes}")
-    loaded = []
-    for run in args.runs:  # every run checked before the long work
-        try:
-            exp = experiment(run)
-            if exp.task.name != "ale_pong":
-                raise ConfigError("task.name", exp.task.name, "must be ale_pong")
-            loaded.append((run, exp, checkpoint.load(run / checkpoint.FILENAME)))
-        except (ConfigError, OSError) as err:
-            sys.exit(f"results_ale_play: {run}: {err}")
+    # every run checked before the long work
+    loaded = [(run, *checked_run(run, "results_ale_play")) for run in args.runs]
     torch.set_num_threads(1)
     head = (
         "| policy | return | won | lost | down / no-op / up | R^2 on RAM | coef (bx, by, py, oy) "

@@ -40,6 +40,7 @@ from results_fig4_9 import launch  # noqa: E402
 import torch_sfa as ts  # noqa: E402
 from torch_sfa.envs import make_env  # noqa: E402
 from torch_sfa.envs.ale_pong import DRIVING_FORCE_NAMES  # noqa: E402
+from torch_sfa.errors import ConfigError  # noqa: E402
 from torch_sfa.experiment import build, checkpoint  # noqa: E402
 from torch_sfa.experiment.sfa_phase import experiment_walk_data, restore_features  # noqa: E402
 from torch_sfa.rl import rollout  # noqa: E402
@@ -47,6 +48,7 @@ from torch_sfa.seeding import seeded_generator  # noqa: E402
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 IN_PLAY = DRIVING_FORCE_NAMES.index("ball_in_play")
+COLUMNS = {name: i for i, name in enumerate(DRIVING_FORCE_NAMES)}
 FULL_GAME = 27000  # agent steps: ALE's 108,000 emulator frames at frame skip 4
 
 
@@ -59,6 +61,25 @@ def experiment(job: Path):
     with open_dict(cfg):
         cfg.paths.output_dir = str(job)
     return build(cfg)
+
+
+def checked_run(job: Path, script: str, frames: bool = False):
+    """A ``task=ale_pong`` run's ``Experiment`` and checkpoint, for the scripts that read
+    one run at a time; ``frames``: its features must read the frames.
+
+    Raises:
+        SystemExit: ``"<script>: <job>: <why>"`` for no run there, another task, or (with
+            ``frames``) features that read the RAM.
+    """
+    try:
+        exp = experiment(job)
+        if exp.task.name != "ale_pong":
+            raise ConfigError("task.name", exp.task.name, "must be ale_pong")
+        if frames and feature_source(exp) != "frames":
+            raise ConfigError("features.source", feature_source(exp), "must be frames")
+        return exp, checkpoint.load(job / checkpoint.FILENAME)
+    except (ConfigError, OSError) as err:
+        raise SystemExit(f"{script}: {job}: {err}") from err
 
 
 def feature_source(exp) -> str:

@@ -42,14 +42,10 @@ from torch import Tensor
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from results_ale_pong import experiment, feature_source, final_policies  # noqa: E402
+from results_ale_pong import COLUMNS, checked_run, final_policies  # noqa: E402
 
-from torch_sfa.envs.ale_pong import DRIVING_FORCE_NAMES  # noqa: E402
-from torch_sfa.errors import ConfigError  # noqa: E402
-from torch_sfa.experiment import checkpoint  # noqa: E402
 from torch_sfa.experiment.sfa_phase import experiment_walk_data  # noqa: E402
 
-COLUMNS = {name: i for i, name in enumerate(DRIVING_FORCE_NAMES)}
 TERMS = ("ball", "paddle", "opponent")
 AFFINE_TOLERANCE = 1e-6  # of the features' spread, in float64
 
@@ -113,12 +109,12 @@ def read(value: Tensor, force: Tensor, bins: int) -> Reading:
     x = torch.cat([torch.ones_like(value)[:, None], *onehots], 1)
     coef = torch.linalg.lstsq(x, value[:, None], driver="gelsd").solution[:, 0]
     fit = x @ coef
-    r2 = 1 - ((fit - value) ** 2).mean() / value.var(correction=0)
+    total = value.var(correction=0)
+    r2 = 1 - ((fit - value) ** 2).mean() / total
     terms, start = {}, 1
     for name, oh in zip(groups, onehots, strict=True):
         terms[name] = oh @ coef[start : start + oh.shape[1]]
         start += oh.shape[1]
-    total = value.var(correction=0)
     shares = tuple(float(terms[t].var(correction=0) / total) for t in TERMS)
     return Reading(
         r2=float(r2),
@@ -148,23 +144,6 @@ def colour(maps: Tensor, scale: int = 8, gap: int = 2) -> Image.Image:
     return Image.fromarray((torch.cat(tiles, 1) * 255).round().byte().numpy())
 
 
-def checked_run(job: Path) -> tuple[Any, dict]:
-    """A run's ``Experiment`` and checkpoint, refused unless it is ALE Pong on the frames.
-
-    Raises:
-        SystemExit: no run there, another task, or features that read the RAM.
-    """
-    try:
-        exp = experiment(job)
-        if exp.task.name != "ale_pong":
-            raise ConfigError("task.name", exp.task.name, "must be ale_pong")
-        if feature_source(exp) != "frames":
-            raise ConfigError("features.source", feature_source(exp), "must be frames")
-        return exp, checkpoint.load(job / checkpoint.FILENAME)
-    except (ConfigError, OSError) as err:
-        raise SystemExit(f"results_ale_weights: {job}: {err}") from err
-
-
 def run_maps(exp: Any, ckpt: dict, bins: int) -> tuple[Tensor, list[Reading]]:
     """The pixel maps (R, H, W) of a run's final policies and a `Reading` of each."""
     features, center = final_policies(exp, ckpt)
@@ -189,7 +168,8 @@ def main(argv: list[str] | None = None) -> None:
     args = ap.parse_args(argv)
     if args.bins < 2:
         sys.exit(f"results_ale_weights: --bins must be >= 2, got {args.bins}")
-    loaded = [(job, *checked_run(job)) for job in args.runs]  # all checked before the work
+    # all checked before the work
+    loaded = [(job, *checked_run(job, "results_ale_weights", frames=True)) for job in args.runs]
     torch.set_num_threads(1)
     print(
         "| run | policy | R^2 additive | share ball / paddle / opponent | ball on x, y | "
