@@ -37,6 +37,11 @@ VARIANTS: dict[str, list[str]] = {
     "deltas": ["features=sfa", "features.deltas=true"],
     "velocities": ["features=sfa", "features.velocities=4"],
     "velocities8": ["features=sfa", "features.velocities=8"],
+    "velocities_lags": [
+        "features=sfa",
+        "features.velocities=4",
+        "features.velocity_lags=[5,10,20]",
+    ],
     "difference": ["features=temporal_sfa", "features.stack.temporal=difference"],
     "delay3": ["features=temporal_sfa", "features.stack.temporal=delay", "features.stack.frames=3"],
     "echo_input": ["features=temporal_sfa", "features.stack.temporal=echo_state"],
@@ -117,7 +122,7 @@ def main(argv: list[str] | None = None) -> None:
     print("\n| variant | " + " | ".join(f"\\|r\\| {n}" for n in names) + " | outputs | fit s |")
     print("|---|" + "---|" * (len(names) + 2))
     for name, m in rows:
-        corr = " | ".join(f"{abs(m['correlation'][n]['corr']):.2f}" for n in names)
+        corr = " | ".join(f"{abs(m['correlation'][n]['corr']):.3f}" for n in names)
         print(f"| {name} | {corr} | {m['num_features']} | {m['fit_seconds']:.0f} |")
     if not args.exact:
         return

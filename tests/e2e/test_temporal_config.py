@@ -89,6 +89,13 @@ def test_velocities_append_difference_sfa_keeping_the_k_features():
     df = validate("features=driving_force", "features.velocities=2", "features.k=all")
     (layer,) = df.features.stack(0)
     assert isinstance(layer, DifferenceSFA) and layer.keep is None  # all of the state
+    assert last.lags == () and layer.lags == ()  # SFA's own basis unless asked
+
+
+def test_velocity_lags_reach_difference_sfa():
+    exp = validate("features=sfa", "features.velocities=4", "features.velocity_lags=[20,5,10]")
+    last = exp.features.stack(0)[-1]
+    assert isinstance(last, DifferenceSFA) and last.lags == (5, 10, 20)
 
 
 @pytest.mark.parametrize(
@@ -100,6 +107,15 @@ def test_velocities_append_difference_sfa_keeping_the_k_features():
             "features.velocities",
         ),
         (["features=sfa", "features.velocities=-1"], "features.velocities"),
+        (["features=sfa", "features.velocity_lags=[5]"], "features.velocity_lags"),
+        (
+            ["features=sfa", "features.velocities=2", "features.velocity_lags=[1,5]"],
+            "features.velocity_lags",
+        ),
+        (
+            ["features=sfa", "features.velocities=2", "features.velocity_lags=[5,5]"],
+            "features.velocity_lags",
+        ),
         (["features=driving_force", "features.velocities=2", "features.k=9"], "features.k"),
         (["features=sfa", "features.velocities=2", "features.k=40"], "features.k"),
         (["features=sfa", "features.deltas=true", "features.k=auto"], "features.deltas"),

@@ -240,8 +240,9 @@ def build_features(
     if settings.deltas:
         stack = _with_deltas(stack, k)
         k, select = "all", "first"
+    lags = _velocity_lags(settings)
     if settings.velocities:
-        stack = _with_velocities(stack, k, settings.velocities)
+        stack = _with_velocities(stack, k, settings.velocities, lags)
         k, select = "all", "first"
     return Features(
         name=settings.name,
@@ -297,16 +298,32 @@ def _with_deltas(stack: Callable[[int], nn.Module] | None, k: int | str) -> Any:
     return _with_tail(stack, tail)
 
 
-def _with_velocities(stack: Callable[[int], nn.Module] | None, k: int | str, n: int) -> Any:
-    """``features.velocities``: the stack, then `DifferenceSFA(n, keep=k)`: the policy sees
-    the stack's first k outputs (an SFA stack's k slowest, the driving force's first k; all
-    for k = all) and the n slowest linear features of the time differences of all its
-    outputs, standardized like any output."""
+def _velocity_lags(settings: FeaturesConfig) -> tuple[int, ...]:
+    """``features.velocity_lags``, checked: distinct ints >= 2, and only with velocities."""
+    from torch_sfa.layers.arguments import check_lags
+
+    lags = list(settings.velocity_lags)
+    if lags and not settings.velocities:
+        why = "chooses the basis of features.velocities: set features.velocities too"
+        raise ConfigError("features.velocity_lags", lags, why)
+    try:
+        return check_lags("DifferenceSFA", lags)
+    except ArgumentError as err:
+        raise ConfigError("features.velocity_lags", lags, err.why) from err
+
+
+def _with_velocities(
+    stack: Callable[[int], nn.Module] | None, k: int | str, n: int, lags: tuple[int, ...]
+) -> Any:
+    """``features.velocities``: the stack, then `DifferenceSFA(n, keep=k, lags=lags)`: the
+    policy sees the stack's first k outputs (an SFA stack's k slowest, the driving force's
+    first k; all for k = all) and the n slowest linear features of the time differences of
+    all its outputs, standardized like any output."""
     from torch_sfa.layers import DifferenceSFA
 
     _require_chosen_k("features.velocities", n, k)
     keep = k if isinstance(k, int) else None
-    return _with_tail(stack, lambda: [DifferenceSFA(n, keep=keep)])
+    return _with_tail(stack, lambda: [DifferenceSFA(n, keep=keep, lags=lags)])
 
 
 def _require_chosen_k(key: str, value: Any, k: int | str) -> None:

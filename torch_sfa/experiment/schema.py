@@ -157,6 +157,9 @@ class FeaturesConfig:
     ``velocities``: the policy sees the k features and the ``velocities`` slowest linear
     features of the time differences of all the stack's outputs (k + velocities inputs;
     ``build`` appends `DifferenceSFA(velocities, keep=k)`); 0: none.
+    ``velocity_lags``: the time lags (ints >= 2) whose covariances choose the basis of those
+    difference features (`DifferenceSFA`'s ``lags``: directions that flip equally often come
+    out as any rotation of each other without them); empty: SFA's own basis.
     """
 
     name: str = "custom"
@@ -167,6 +170,7 @@ class FeaturesConfig:
     rl_noise_std: float = 0.0
     deltas: bool = False
     velocities: int = 0
+    velocity_lags: list[int] = field(default_factory=list)
     components: Optional[list[str]] = None  # noqa: UP045 (OmegaConf wants typing's Optional)
     stack: Any = None
 

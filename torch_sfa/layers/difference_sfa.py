@@ -39,6 +39,9 @@ class DifferenceSFA(OneStepDifference, SFA):
         clip: keep at most ``out_features`` even where the rank allows more (`SFA`).
         rank_tol: `SFA`'s rank tolerance.
         matmul_dtype: the dtype of the chunk products (`SFA`).
+        lags: `SFA`'s tie-breaking lags of the differences: directions that flip equally
+            often (a ball's x and y directions) come out as any rotation of each other
+            without them.
     """
 
     #: `torch_sfa.fit` fits it on the features as served: the thesis noise before it off.
@@ -54,6 +57,7 @@ class DifferenceSFA(OneStepDifference, SFA):
         clip: bool = True,
         rank_tol: float = 1e-10,
         matmul_dtype: torch.dtype = torch.float64,
+        lags: tuple[int, ...] = (),
     ) -> None:
         name = type(self).__name__
         super().__init__(
@@ -61,6 +65,7 @@ class DifferenceSFA(OneStepDifference, SFA):
             clip=clip,
             rank_tol=rank_tol,
             matmul_dtype=matmul_dtype,
+            lags=lags,
         )
         self.keep = None if keep is None else check_int(name, "keep", keep, low=0)
 

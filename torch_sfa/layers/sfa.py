@@ -7,7 +7,9 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
+from .arguments import check_lags
 from .base import FitStats, ProjectionLayer
+from .lags import LaggedMoments, tie_break
 from .linalg import (
     FLOAT32_PRODUCT_PENCIL_TOL,
     PENCIL_TOL,
@@ -32,6 +34,7 @@ class SFAStats(FitStats):
     moments: Moments
     dscatter: Tensor  # (D, D) float64 sum of dx dx^T over the kept differences (upper triangle)
     nd: int = 0  # number of kept differences
+    lagged: LaggedMoments | None = None  # pairs at the tie-breaking lags (`SFA.lags`)
 
 
 def require_differences(name: str, nd: float) -> None:
@@ -62,6 +65,15 @@ class SFA(ProjectionLayer):
     decorrelated; ``delta[j]`` is the mean squared forward difference of output j,
     ascending (slowest first).
 
+    ``lags`` breaks ties: SFA's solution is unique only up to rotations among equally slow
+    outputs (e.g. two directions of a ball that flip equally often). With lags, fitting also
+    sums the pairs (x[t], x[t-l]) of each lag l (within a chunk and an episode, as the
+    differences), and the kept outputs are rotated among themselves to diagonalize jointly
+    their difference covariance and their covariances at those lags (`torch_sfa.layers.lags`:
+    TDSEP's criterion in the slow subspace, as Blaschke, Zito & Wiskott's independent SFA).
+    The outputs stay white and span the same subspace; ``delta`` is then each rotated
+    output's mean squared difference, sorted ascending.
+
     ``out_features`` larger than the usable rank is an error, unless ``clip=True`` makes it
     an upper bound (the thesis stack asks 32 features of a 25-pixel 5x5 image).
 
@@ -86,6 +98,8 @@ class SFA(ProjectionLayer):
             products, see `solve_tol`).
         matmul_dtype: dtype of the per-chunk products, ``torch.float64`` or
             ``torch.float32``; their sums are float64 either way.
+        lags: time lags (distinct ints >= 2) whose covariances choose the basis of the
+            kept outputs (above); empty: SFA's own basis.
 
     Shapes:
         input ``(..., T, D)`` to fit (T >= 2 per chunk) and ``(..., D)`` to forward;
@@ -121,9 +135,11 @@ class SFA(ProjectionLayer):
         clip: bool = False,
         rank_tol: float = 1e-10,
         matmul_dtype: torch.dtype = torch.float64,
+        lags: tuple[int, ...] = (),
     ) -> None:
         super().__init__(out_features, clip=clip, rank_tol=rank_tol)
         self._use_products(matmul_dtype)
+        self.lags = check_lags(type(self).__name__, lags)
 
     @property
     def pencil_tol(self) -> float:
@@ -137,7 +153,9 @@ class SFA(ProjectionLayer):
     def _start_stats(self, x: Tensor) -> SFAStats:
         n, t, d = x.shape
         dscatter = torch.zeros(d, d, dtype=torch.float64, device=x.device)
-        return SFAStats(d, Moments.around(x.reshape(n * t, d), self.matmul_dtype), dscatter)
+        moments = Moments.around(x.reshape(n * t, d), self.matmul_dtype)
+        lagged = LaggedMoments.empty(self.lags, moments.shift) if self.lags else None
+        return SFAStats(d, moments, dscatter, lagged=lagged)
 
     def _accumulate(self, x: Tensor, starts: Tensor | None) -> None:
         n, t, d = x.shape
@@ -159,6 +177,19 @@ class SFA(ProjectionLayer):
             self._accumulate_block(
                 x[:, a0:b], None if starts is None else starts[:, a0:b], skip_first=a0 < a
             )
+        if self._stats.lagged is not None:
+            self._accumulate_lags(x, starts)
+
+    def _accumulate_lags(self, x: Tensor, starts: Tensor | None) -> None:
+        """The tie-breaking lags' pairs, in time blocks overlapping by the largest lag."""
+        lagged, mom = self._stats.lagged, self._stats.moments
+        n, t, d = x.shape
+        overlap = lagged.lags[-1]
+        step = max(overlap + 1, _BLOCK_ELEMENTS // max(1, n * d))
+        for a in range(0, t, step):
+            a0, b = max(a - overlap, 0), min(a + step, t)
+            xs = mom.shifted(x[:, a0:b].reshape(-1, d)).view(n, b - a0, d)
+            lagged.add(xs, None if starts is None else starts[:, a0:b], first=a - a0)
 
     def _accumulate_block(self, x: Tensor, starts: Tensor | None, skip_first: bool) -> None:
         st = self._stats
@@ -175,6 +206,10 @@ class SFA(ProjectionLayer):
             dx = dx.reshape(-1, d)
         st.nd += dx.shape[0]
         add_gram(st.dscatter, dx)
+
+    def extra_repr(self) -> str:
+        lags = f", lags={self.lags}" if self.lags else ""
+        return super().extra_repr() + lags
 
     def _solve(self) -> None:
         self._solve_from(*self._moments())
@@ -195,7 +230,12 @@ class SFA(ProjectionLayer):
         deficit = sphere.deficit
         k = output_count(name, self.out_features, sphere.rank, deficit, cov.shape[0], self.clip)
         dvals, directions = sphere.slowest(dcov, k, self.pencil_tol)
+        dvals, directions = dvals[:k], directions[:, :k]
+        lagged = getattr(self._stats, "lagged", None)
+        if lagged is not None:
+            covs = lagged.covariances(mean, name)
+            directions, dvals = tie_break(directions, dcov, covs)
         self.mean = mean
         self.projection = fix_signs(directions)
-        self.delta = dvals[:k].clamp_min(0)
+        self.delta = dvals.clamp_min(0)
         self.rank_deficit = torch.tensor(deficit, device=mean.device)
