@@ -7,7 +7,7 @@ the factory as owner and the factory's argument name (the config key), not a lay
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
 from torch import nn
@@ -17,6 +17,7 @@ from .layers import PCA, SFA, FastICA, Noise, PolynomialExpansion
 from .layers.arguments import (
     check_choice,
     check_int,
+    check_lags,
     check_matmul_dtype,
     check_nonnegative,
     check_positive,
@@ -49,6 +50,7 @@ def sfa_stack(
     input_noise_std: float = INPUT_NOISE_STD,
     input_noise_relative: Relative | bool = INPUT_NOISE_RELATIVE,
     matmul_dtype: str = "float32",
+    top_lags: Sequence[int] = (),
 ) -> nn.Sequential:
     """Noise -> SFA(out) -> [Noise -> PolynomialExpansion(degree) -> SFA(out)] x (layers-1).
 
@@ -72,6 +74,9 @@ def sfa_stack(
         input_noise_std: the noise on the raw input (0.5% of its total std by default).
         input_noise_relative: how ``input_noise_std`` scales.
         matmul_dtype: ``"float32"`` or ``"float64"``: the SFA layers' chunk products.
+        top_lags: the last SFA layer's ``lags`` (`SFA`): its outputs rotated among
+            themselves so that equally slow ones are split by their lagged covariances
+            (cart-pole: the pole's angle, mixed into several outputs otherwise); empty: none.
 
     Returns:
         An unfitted ``nn.Sequential`` mapping ``(..., T, D)`` to ``(..., T, out_features)``.
@@ -103,7 +108,11 @@ def sfa_stack(
         input_noise_relative,
     )
     dtype = check_matmul_dtype("sfa_stack", "matmul_dtype", matmul_dtype)
-    return settings.build(lambda: SFA(settings.out_features, clip=True, matmul_dtype=dtype))
+    lags = check_lags("sfa_stack", top_lags, "top_lags")
+    stack = settings.build(lambda: SFA(settings.out_features, clip=True, matmul_dtype=dtype))
+    if lags:
+        stack[-1] = SFA(settings.out_features, clip=True, matmul_dtype=dtype, lags=lags)
+    return stack
 
 
 class ThesisStack(NamedTuple):

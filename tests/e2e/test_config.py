@@ -147,6 +147,7 @@ def test_output_dirs_are_under_outputs():
         ("features.rl_noise_std=-1", "features.rl_noise_std"),
         ("features.stack.noise_std=inf", "features.stack.noise_std"),
         ("features.stack.layers=0", "features.stack.layers"),
+        ("features.stack.top_lags=[1]", "features.stack.top_lags"),
         ("collect.frames=3", "collect.frames"),
         ("analysis.frames=4", "analysis.frames"),
         ("rl.runs=0", "rl.runs"),

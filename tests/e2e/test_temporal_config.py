@@ -92,6 +92,14 @@ def test_velocities_append_difference_sfa_keeping_the_k_features():
     assert last.lags == () and layer.lags == ()  # SFA's own basis unless asked
 
 
+def test_top_lags_reach_the_stacks_last_sfa_through_the_config():
+    exp = validate("experiment=beyond_cartpole", "features.stack.top_lags=[10,20,40]")
+    stack = exp.features.stack(0)
+    sfas = [m for m in stack.modules() if type(m).__name__ == "SFA"]
+    assert len(sfas) == 5  # the thesis stack's
+    assert sfas[-1].lags == (10, 20, 40) and all(m.lags == () for m in sfas[:-1])
+
+
 def test_velocity_lags_reach_difference_sfa():
     exp = validate("features=sfa", "features.velocities=4", "features.velocity_lags=[20,5,10]")
     last = exp.features.stack(0)[-1]

@@ -50,6 +50,8 @@ SFA_STACK = [
     ("seed", "0"),
     ("matmul_dtype", "half"),
     ("matmul_dtype", torch.float16),
+    ("top_lags", (1,)),
+    ("top_lags", 20),
 ]
 
 
@@ -64,6 +66,14 @@ def test_sfa_stack_products_are_float32_unless_asked():
     for given in ("float64", torch.float64):
         stack = sfa_stack(layers=2, matmul_dtype=given)
         assert {m.matmul_dtype for m in stack if isinstance(m, SFA)} == {torch.float64}
+
+
+def test_sfa_stack_top_lags_reach_only_the_last_sfa():
+    stack = sfa_stack(layers=3, top_lags=[40, 10, 20], matmul_dtype="float64")
+    lags = [m.lags for m in stack if isinstance(m, SFA)]
+    assert lags == [(), (), (10, 20, 40)]
+    assert stack[-1].matmul_dtype == torch.float64 and stack[-1].clip
+    assert all(m.lags == () for m in sfa_stack(layers=3) if isinstance(m, SFA))
 
 
 def test_sfa_stack_checks_arguments_of_layers_it_does_not_build():

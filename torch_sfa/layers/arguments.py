@@ -96,10 +96,10 @@ def check_matmul_dtype(owner: str, name: str, value: Any) -> torch.dtype:
     raise ArgumentError(owner, name, value, "must be float32 or float64")
 
 
-def check_lags(owner: str, value: Any) -> tuple[int, ...]:
+def check_lags(owner: str, value: Any, name: str = "lags") -> tuple[int, ...]:
     """Distinct ints >= 2 (lag 1 is SFA's own difference), as a sorted tuple."""
     if not isinstance(value, Sequence) or isinstance(value, str):
-        raise ArgumentError(owner, "lags", value, "must be a sequence of ints >= 2")
+        raise ArgumentError(owner, name, value, "must be a sequence of ints >= 2")
     if not all(_is_int(v) and v >= 2 for v in value) or len(set(value)) != len(value):
-        raise ArgumentError(owner, "lags", value, "must be distinct ints >= 2")
+        raise ArgumentError(owner, name, value, "must be distinct ints >= 2")
     return tuple(sorted(int(v) for v in value))
