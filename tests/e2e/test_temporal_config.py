@@ -58,6 +58,8 @@ def test_beyond_presets_compose_and_build_with_their_baseline(preset, baseline):
         if not baseline:
             first = exp.features.stack(0)[-2]
             assert isinstance(first, FirstFeatures) and first.k == 16
+            sfas = [m for m in exp.features.stack(0).modules() if type(m).__name__ == "SFA"]
+            assert [m.lags for m in sfas] == [()] * 4 + [(10, 20, 40)]  # features=sfa_k16_lags
 
 
 def test_temporal_sfa_places_the_layer():
