@@ -11,6 +11,8 @@ layer of its own and not `Difference` followed by `SFA`.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import torch
 from torch import Tensor
 
@@ -57,7 +59,7 @@ class DifferenceSFA(OneStepDifference, SFA):
         clip: bool = True,
         rank_tol: float = 1e-10,
         matmul_dtype: torch.dtype = torch.float64,
-        lags: tuple[int, ...] = (),
+        lags: Sequence[int] = (),
     ) -> None:
         name = type(self).__name__
         super().__init__(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
@@ -135,7 +136,7 @@ class SFA(ProjectionLayer):
         clip: bool = False,
         rank_tol: float = 1e-10,
         matmul_dtype: torch.dtype = torch.float64,
-        lags: tuple[int, ...] = (),
+        lags: Sequence[int] = (),
     ) -> None:
         super().__init__(out_features, clip=clip, rank_tol=rank_tol)
         self._use_products(matmul_dtype)
