@@ -77,19 +77,13 @@ def test_lagged_moments_equal_a_direct_sum_within_chunks_and_episodes():
         torch.testing.assert_close(got[i], ref, rtol=1e-10, atol=1e-12)
 
 
-def test_blocks_overlapping_by_the_largest_lag_count_each_pair_once():
+def test_blocks_overlapping_by_the_largest_lag_count_each_pair_once(monkeypatch):
     """SFA's own block loop over a long chunk (forced small) gives the one-block sums."""
     g = torch.Generator().manual_seed(3)
     x = torch.randn(2, 300, 3, generator=g, dtype=torch.float64).cumsum(1)
     whole = torch_sfa.SFA(2, lags=(7, 20)).fit(x)
-    import torch_sfa.layers.sfa as sfa_module
-
-    old = sfa_module._BLOCK_ELEMENTS
-    sfa_module._BLOCK_ELEMENTS = 2 * 3 * 25  # blocks of 25 steps
-    try:
-        blocked = torch_sfa.SFA(2, lags=(7, 20)).fit(x)
-    finally:
-        sfa_module._BLOCK_ELEMENTS = old
+    monkeypatch.setattr("torch_sfa.layers.sfa._BLOCK_ELEMENTS", 2 * 3 * 25)  # 25-step blocks
+    blocked = torch_sfa.SFA(2, lags=(7, 20)).fit(x)
     torch.testing.assert_close(blocked.projection, whole.projection, rtol=1e-9, atol=1e-11)
 
 
