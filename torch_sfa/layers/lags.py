@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -88,36 +89,36 @@ class LaggedMoments:
 
 def joint_diagonalizer(mats: Tensor, *, sweeps: int = 100, tol: float = 1e-12) -> Tensor:
     """The rotation V (K, K) that makes V^T M V as diagonal as it can for every symmetric M
-    of mats (M, K, K) together: Jacobi rotations of pairs (p, q), each the closed-form angle
-    that maximizes the sum of the squared diagonals (Cardoso & Souloumiac 1996), in sweeps
-    until no rotation is larger than ``tol``."""
-    m = mats.clone()
+    of mats (M, K, K) together: Jacobi rotations of pairs (p, q), each by the closed-form
+    angle that maximizes the sum of the squared diagonals (Cardoso & Souloumiac 1996), in
+    sweeps until no rotation's sine exceeds ``tol``. The sweeps run in float64 numpy on the
+    CPU: the matrices are small, and a rotation is a few vector operations."""
+    m = mats.detach().to("cpu", torch.float64).numpy().copy()
     k = m.shape[-1]
-    v = torch.eye(k, dtype=m.dtype, device=m.device)
+    v = np.eye(k)
     for _ in range(sweeps):
         largest = 0.0
         for p in range(k - 1):
             for q in range(p + 1, k):
-                g = torch.stack((m[:, p, p] - m[:, q, q], m[:, p, q] + m[:, q, p]), 1)
-                x, y = torch.linalg.eigh(g.T @ g)[1][:, -1].tolist()
-                if x < 0:
-                    x, y = -x, -y
-                r = math.hypot(x, y)
-                if r == 0:
-                    continue
-                c = math.sqrt((x + r) / (2 * r))
-                s = y / math.sqrt(2 * r * (x + r))
+                d = m[:, p, p] - m[:, q, q]
+                o = m[:, p, q] + m[:, q, p]
+                theta = 0.25 * math.atan2(2 * float(d @ o), float(d @ d - o @ o))
+                c, s = math.cos(theta), math.sin(theta)
                 if abs(s) <= tol:
                     continue
                 largest = max(largest, abs(s))
-                rot = torch.tensor([[c, -s], [s, c]], dtype=m.dtype, device=m.device)
-                idx = [p, q]
-                m[:, :, idx] = m[:, :, idx] @ rot
-                m[:, idx, :] = rot.T @ m[:, idx, :]
-                v[:, idx] = v[:, idx] @ rot
+                mp, mq = m[:, :, p].copy(), m[:, :, q]
+                m[:, :, p] = c * mp + s * mq
+                m[:, :, q] = c * mq - s * mp
+                mp, mq = m[:, p, :].copy(), m[:, q, :]
+                m[:, p, :] = c * mp + s * mq
+                m[:, q, :] = c * mq - s * mp
+                vp, vq = v[:, p].copy(), v[:, q]
+                v[:, p] = c * vp + s * vq
+                v[:, q] = c * vq - s * vp
         if largest <= tol:
             break
-    return v
+    return torch.from_numpy(v).to(mats.device)
 
 
 def tie_break(directions: Tensor, dcov: Tensor, lagged: Tensor) -> tuple[Tensor, Tensor]:
