@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 import torch
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
 from torch_sfa import PCA, SFA, FastICA, QuadraticExpansion, Whitening, fit
@@ -120,6 +120,7 @@ def test_episode_starts_drop_exactly_the_crossing_differences(seed, where):
 
 @PROPS
 @given(seed=st.integers(0, 10_000))
+@example(seed=6389)  # the nearly collinear walk a CI run drew
 def test_float32_matches_float64_with_pixel_range_mean(seed):
     g = torch.Generator().manual_seed(seed)
     x = random_walk(2000, 6, seed=seed)
@@ -130,9 +131,16 @@ def test_float32_matches_float64_with_pixel_range_mean(seed):
     y64 = s64(x32.double())
     y32 = s32(x32)
     assert y32.dtype == torch.float32
-    torch.testing.assert_close(_align(y64, y32.double()), y64, atol=2e-3, rtol=0)
+    # what a float32 forward can promise: the rounding bound of (x - mean) @ projection,
+    # (D + 2) eps sum_i |x_i - mean_i| |w_ij| (Higham). A nearly collinear walk (seed 6389:
+    # correlation condition 1.2e9) has large, cancelling coefficients and needs all of it;
+    # a typical walk's bound is about 1e-4.
+    eps = torch.finfo(torch.float32).eps
+    terms = (x32.double().abs().amax(0) + s64.mean.abs())[:, None] * s64.projection.abs()
+    atol = (x.shape[-1] + 2) * eps * float(terms.sum(0).max())
+    torch.testing.assert_close(_align(y64, y32.double()), y64, atol=atol, rtol=0)
     # a float64 layer applied to float32 data computes in float32 and agrees
-    torch.testing.assert_close(s64(x32).double(), y64, atol=2e-3, rtol=0)
+    torch.testing.assert_close(s64(x32).double(), y64, atol=atol, rtol=0)
 
 
 def test_constant_inputs_are_dropped_and_reported():
