@@ -79,12 +79,11 @@ class LaggedMoments:
                 "is shorter than the lag"
             )
         c = torch.tensor(self.count, dtype=torch.float64, device=self.cross.device)
-        m = (mean - self.shift)[None]  # (1, D)
+        m = mean - self.shift
         later, earlier = self.later / c[:, None], self.earlier / c[:, None]
-        cov = self.cross / c[:, None, None]
-        cov = cov - m[..., :, None] * earlier[:, None, :] - later[:, :, None] * m[..., None, :]
-        cov = cov + (m[0, :, None] * m[0, None, :])[None]
-        return torch.stack([symmetric_part(x) for x in cov])
+        cov = self.cross / c[:, None, None] - m[:, None] * earlier[:, None, :]
+        cov = cov - later[:, :, None] * m + torch.outer(m, m)
+        return (cov + cov.transpose(1, 2)) * 0.5
 
 
 def joint_diagonalizer(mats: Tensor, *, sweeps: int = 100, tol: float = 1e-12) -> Tensor:
@@ -107,18 +106,18 @@ def joint_diagonalizer(mats: Tensor, *, sweeps: int = 100, tol: float = 1e-12) -
                 if abs(s) <= tol:
                     continue
                 largest = max(largest, abs(s))
-                mp, mq = m[:, :, p].copy(), m[:, :, q]
-                m[:, :, p] = c * mp + s * mq
-                m[:, :, q] = c * mq - s * mp
-                mp, mq = m[:, p, :].copy(), m[:, q, :]
-                m[:, p, :] = c * mp + s * mq
-                m[:, q, :] = c * mq - s * mp
-                vp, vq = v[:, p].copy(), v[:, q]
-                v[:, p] = c * vp + s * vq
-                v[:, q] = c * vq - s * vp
+                for a in (m, m.swapaxes(1, 2), v):  # columns, rows (a view), the rotation
+                    _rotate(a, p, q, c, s)
         if largest <= tol:
             break
     return torch.from_numpy(v).to(mats.device)
+
+
+def _rotate(a: np.ndarray, p: int, q: int, c: float, s: float) -> None:
+    """Columns p and q (last axis) of a become c a_p + s a_q and c a_q - s a_p, in place."""
+    ap = a[..., p].copy()
+    a[..., p] = c * ap + s * a[..., q]
+    a[..., q] = c * a[..., q] - s * ap
 
 
 def tie_break(directions: Tensor, dcov: Tensor, lagged: Tensor) -> tuple[Tensor, Tensor]:
