@@ -60,6 +60,12 @@ def test_beyond_presets_compose_and_build_with_their_baseline(preset, baseline):
             assert isinstance(first, FirstFeatures) and first.k == 16
             sfas = [m for m in exp.features.stack(0).modules() if type(m).__name__ == "SFA"]
             assert [m.lags for m in sfas] == [()] * 4 + [(10, 20, 40)]  # features=sfa_k16_lags
+    if preset == "beyond_pong_hard":  # both on the aimed walk, 20x20, one search setting
+        assert exp.task.params.image_size == 20 and exp.task.params.paddle_speed == 5.0
+        assert exp.task.walk.aimed["aim_prob"] == 0.5
+        assert exp.rl.episodes_per_sample == 2 and exp.rl.common_starts
+        keep = None if baseline else 8  # the whole state, or the 8 slowest features
+        assert (last.out_features, last.keep, last.lags) == (4, keep, (5, 10, 20))
 
 
 def test_temporal_sfa_places_the_layer():
