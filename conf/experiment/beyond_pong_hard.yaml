@@ -4,9 +4,9 @@
 # 4 slowest features of the time differences of all 32 outputs (features.velocities, 12
 # inputs; torch_sfa.DifferenceSFA), their ties broken by lagged covariances
 # (features.velocity_lags). A slow paddle must lead the ball, so the policy needs the ball's
-# velocity; docs/results.md ("What the gap to the driving force is made of") measures that
-# the positions and their exact one-step differences are enough, and that what limits the
-# slow features is how precisely their differences carry the velocity.
+# velocity. docs/results.md ("Temporal features", its session 22 part) measures that the
+# positions and their exact one-step differences are enough, and that what limits the slow
+# features is how precisely their differences carry the velocity.
 # - The SFA-phase walk aims at half of the approaches (task.walk.aim_prob=0.5): rallies
 #   bring the ball's returns, and so both signs of its x velocity, into the data.
 # - 20x20 frames carry the ball's one-step displacement more precisely than 10x10.
