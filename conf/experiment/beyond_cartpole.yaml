@@ -15,7 +15,7 @@
 # differences, standardized on the same walk: features.deltas applies to it too).
 #   python train.py experiment=beyond_cartpole
 #   python train.py experiment=beyond_cartpole features=driving_force
-# Measured at 20 x 2000 (section 5's budget), not at this one: docs/results.md, "Cart-pole
+# Measured at 20 x 2000 (section 5's budget) and at this one: docs/results.md, "Cart-pole
 # from pixels: a walk that holds the pole".
 defaults:
   - override /task: cartpole
