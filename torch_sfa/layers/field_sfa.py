@@ -234,7 +234,7 @@ class FieldSFA(SFA):
         dcov = st.dscatter / st.nd[:, None, None]
         dcov = dcov * scale[:, :, None] * scale[:, None, :]
         white = basis.transpose(1, 2) @ dcov @ basis
-        white = (white + white.transpose(1, 2)) * 0.5
+        white = symmetric_part(white)
         # dropped directions: eigenvalue above every kept one (trace bounds them), so the
         # ascending eigh lists the kept directions first and K <= rank never reaches them
         big = 1.0 + 2.0 * white.diagonal(dim1=1, dim2=2).sum(1, keepdim=True)

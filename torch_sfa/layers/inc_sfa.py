@@ -14,7 +14,7 @@ from ..errors import ArgumentError
 from .arguments import check_choice, check_half_life, check_int
 from .base import FitStats, ProjectionLayer, fitting_mode
 from .data import SUPPORTED_DTYPES, as_sequences, check_data, check_starts
-from .linalg import fix_signs
+from .linalg import fix_signs, symmetric_part
 from .online_sfa import ALIGNMENTS, MATCH_MIN_CORR, _greedy_match
 from .sfa import _BLOCK_ELEMENTS, require_differences
 
@@ -323,7 +323,7 @@ class IncSFA(ProjectionLayer):
             )
         scale = lam[idx].rsqrt()
         gw = est["G"][idx][:, idx] * scale[:, None] * scale
-        vals, vecs = torch.linalg.eigh((gw + gw.T) / 2)
+        vals, vecs = torch.linalg.eigh(symmetric_part(gw))
         m = min(k, idx.numel())
         proj = torch.zeros(u.shape[0], k, dtype=torch.float64, device=u.device)
         proj[:, :m] = u[:, idx] @ (vecs[:, :m] * scale[:, None])

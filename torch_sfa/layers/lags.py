@@ -83,7 +83,7 @@ class LaggedMoments:
         later, earlier = self.later / c[:, None], self.earlier / c[:, None]
         cov = self.cross / c[:, None, None] - m[:, None] * earlier[:, None, :]
         cov = cov - later[:, :, None] * m + torch.outer(m, m)
-        return (cov + cov.transpose(1, 2)) * 0.5
+        return symmetric_part(cov)
 
 
 def joint_diagonalizer(mats: Tensor, *, sweeps: int = 100, tol: float = 1e-12) -> Tensor:

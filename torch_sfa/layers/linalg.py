@@ -306,8 +306,8 @@ def pencil_slowest(
 
 
 def symmetric_part(m: Tensor) -> Tensor:
-    """(m + m^T) / 2."""
-    return (m + m.T) * 0.5
+    """(m + m^T) / 2 of a matrix (..., D, D), or of each matrix of a batch."""
+    return (m + m.mT) * 0.5
 
 
 #: `slowest` uses subspace iteration from this size on (smaller: a full eigh is cheap)

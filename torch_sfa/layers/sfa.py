@@ -231,7 +231,6 @@ class SFA(ProjectionLayer):
         deficit = sphere.deficit
         k = output_count(name, self.out_features, sphere.rank, deficit, cov.shape[0], self.clip)
         dvals, directions = sphere.slowest(dcov, k, self.pencil_tol)
-        dvals = dvals[:k]
         lagged = getattr(self._stats, "lagged", None)
         if lagged is not None:
             covs = lagged.covariances(mean, name)
