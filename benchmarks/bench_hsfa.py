@@ -31,8 +31,11 @@ beside MDP 3.6's hinet network of the same plan on the same Pong frames.
    first (`switchboard_check`). Printed: fit seconds, forward frames/s on
    the held-out frames and the best |corr| of the 8 slowest outputs with ball_x, ball_y and
    paddle_y on them, both sides, measured in one run. Without ``--mdp-python`` only our
-   column is printed. ``--levels`` also fits the pooled `stack` with float64 sums (as
-   MDP's) and prints it against MDP level by level: the same-column
+   column is printed. ``--top-lags`` (default 10,20,40, among the ``--top-lag-outputs`` 8
+   slowest; '' none) adds our network with its last SFA breaking ties by those lagged
+   covariances (hsfa_stack's ``top_lags``), its own column and ratios. ``--levels`` also
+   fits the pooled `stack` with float64 sums (as MDP's) and prints it against MDP level by
+   level: the same-column
    |corr| of each level's held-out outputs and the largest difference of each SFA layer's
    training delta values (`level_rows`).
 
@@ -113,13 +116,18 @@ def pong(
 
 
 def stack(
-    size: int, device: torch.device, weights: str = "pooled", matmul_dtype: str = "float32"
+    size: int,
+    device: torch.device,
+    weights: str = "pooled",
+    matmul_dtype: str = "float32",
+    **tie_break: object,
 ) -> torch.nn.Sequential:
     """The benchmarked hsfa_stack for size x size frames (seed 0, SETTINGS; ``weights``:
     hsfa_stack's field SFAs, "pooled" being MDP's CloneLayer network; ``--levels`` takes
-    float64 chunk products, as MDP's numpy sums, to compare its levels to float precision)."""
+    float64 chunk products, as MDP's numpy sums, to compare its levels to float precision;
+    ``tie_break``: ``top_lags`` and ``top_lag_outputs``)."""
     net = ts.hsfa_stack(
-        (size, size), seed=0, weights=weights, matmul_dtype=matmul_dtype, **SETTINGS
+        (size, size), seed=0, weights=weights, matmul_dtype=matmul_dtype, **SETTINGS, **tie_break
     )
     return net.to(device)
 
@@ -333,6 +341,17 @@ def compare(
         ours_corr = best_corr(model(xt.to(device)).cpu(), force)
     said = " -> ".join(f"{lv.in_grid[0]}" for lv in plan) + f" -> {plan[-1].out_grid[0]}"
     cells = [[f"{t_fit:.2f}"], [f"{fps:,.0f}"], *[[f"{c:.3f}"] for c in ours_corr]]
+    if args.top_lags:  # the same network, its last SFA breaking ties by lagged covariances
+        lags = {"top_lags": args.top_lags, "top_lag_outputs": args.top_lag_outputs}
+        tied = stack(size, device, args.weights, **lags)
+        t_tied = timed(device, lambda: ts.fit(tied, x, episode_starts=starts))
+        fps_tied = forward_fps(tied, xt.to(device), args.repeats)
+        with torch.inference_mode():
+            tied_corr = best_corr(tied(xt.to(device)).cpu(), force)
+        del tied
+        tied_cells = [f"{t_tied:.2f}", f"{fps_tied:,.0f}", *[f"{c:.3f}" for c in tied_corr]]
+        for row, c in zip(cells, tied_cells, strict=True):
+            row.append(c)
     levels: list[list[str]] = []
     if args.levels and args.mdp_python:
         exact = stack(size, device, "pooled", matmul_dtype="float64")
@@ -366,6 +385,12 @@ def compare(
         mdp_cells = [f"{res['fit']:.2f}", f"{mdp_fps:,.0f}", *[f"{c:.3f}" for c in mdp_corr]]
         for row, m, r in zip(cells, mdp_cells, ratios, strict=True):
             row += [m, f"{r:.2f}"]
+        if args.top_lags:
+            tied_ratios = [res["fit"] / t_tied, fps_tied / mdp_fps] + [
+                c / m for c, m in zip(tied_corr, mdp_corr, strict=True)
+            ]
+            for row, r in zip(cells, tied_ratios, strict=True):
+                row.append(f"{r:.2f}")
         if args.levels:
             mdp_levels = [arrays[f"level{i}"] for i in range(len(plan))]
             levels = level_rows(plan, exact_levels, exact_deltas, mdp_levels, res["deltas"])
@@ -406,6 +431,12 @@ def main(argv: list[str] | None = None) -> None:
         choices=ts.hsfa.FIELD_WEIGHTS,
         help="our field SFAs (hsfa_stack's weights; MDP's network is always pooled)",
     )
+    p.add_argument(
+        "--top-lags",
+        default="10,20,40",
+        help="also fit our network with these top_lags (hsfa_stack's; '' none)",
+    )
+    p.add_argument("--top-lag-outputs", type=int, default=8, help="hsfa_stack's top_lag_outputs")
     p.add_argument("--mdp-repeats", type=int, default=3, help="MDP forward timings (median)")
     p.add_argument(
         "--levels",
@@ -416,6 +447,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.levels and not (args.mdp_python and args.compare_size):
         p.error("--levels compares with MDP: it needs --mdp-python and a --compare-size")
     args.sizes = [int(s) for s in args.sizes.split(",") if s]
+    args.top_lags = [int(s) for s in args.top_lags.split(",") if s]
     device = torch.device(args.device)
     load = Path("/proc/loadavg").read_text().split()[0] if Path("/proc/loadavg").exists() else "?"
     print(
@@ -434,7 +466,10 @@ def main(argv: list[str] | None = None) -> None:
         if args.mdp_python:
             print(f"\nswitchboards: {switchboard_check(args.mdp_python)}")
         rows, said, levels = compare(args, device)
-        head = ["Pong", "torch_sfa"] + (["MDP 3.6", "ratio"] if args.mdp_python else [])
+        tied = f"torch_sfa, top lags {args.top_lags} among {args.top_lag_outputs}"
+        head = ["Pong", "torch_sfa", *[tied] * bool(args.top_lags)]
+        if args.mdp_python:
+            head += ["MDP 3.6", "ratio", *["ratio, top lags"] * bool(args.top_lags)]
         print(
             f"\n{args.compare_size}x{args.compare_size} Pong, grid {said}, {args.envs} x "
             f"{args.steps} training frames, {args.envs} x {args.test_steps} held out "

@@ -36,6 +36,9 @@ def test_bench_hsfa_prints_its_tables(capsys, threads):
     assert "| 20x20 | 1 | 150 x 400 |" in out and "| 20x20 | 1 | 100 x 400 (rollout) |" in out
     assert "grid 20 -> 3" in out and "| fit s |" in out
     assert out.count("best abs corr") == 3
+    assert "| Pong | torch_sfa | torch_sfa, top lags [10, 20, 40] among 8 |" in out
+    fit_row = next(line for line in out.splitlines() if line.startswith("| fit s |"))
+    assert len(fit_row.split("|")) == 5  # a value for each network
 
 
 @pytest.mark.skipif(not MDP_PYTHON.exists(), reason="no MDP 3.6 venv at /tmp/mdp-venv")

@@ -114,12 +114,26 @@ def test_pooled_fields_are_plain_sfas_on_the_pooled_fields():
         ({"cutoff": 0.0}, "cutoff"),
         ({"cutoff": -1.0}, "cutoff"),
         ({"top_noise_std": -0.1}, "top_noise_std"),
+        ({"top_lags": [1]}, "top_lags"),
+        ({"top_lags": [10], "top_lag_outputs": 1}, "top_lag_outputs"),
+        ({"top_lag_outputs": 8}, "top_lag_outputs"),
     ],
 )
 def test_argument_errors_name_the_argument(kwargs, name):
     with pytest.raises(ArgumentError) as err:
         ts.hsfa_stack((20, 20), **kwargs)
     assert err.value.owner == "hsfa_stack" and err.value.name == name
+
+
+def test_top_lags_reach_only_the_last_sfa():
+    stack = ts.hsfa_stack((50, 50), top_lags=[40, 10, 20], top_lag_outputs=8)
+    sfas = [m for m in stack if isinstance(m, ts.SFA)]
+    assert [m.lags for m in sfas[:-1]] == [()] * (len(sfas) - 1)
+    last = sfas[-1]
+    assert (last.lags, last.lag_outputs) == ((10, 20, 40), 8)
+    assert last is stack[-1] and last.clip and last.matmul_dtype == torch.float64
+    assert last.out_features == 32
+    assert all(m.lags == () for m in ts.hsfa_stack((50, 50)) if isinstance(m, ts.SFA))
 
 
 def test_config_builds_hsfa_from_the_task_frame_shape():
@@ -133,10 +147,14 @@ def test_config_builds_hsfa_from_the_task_frame_shape():
     assert isinstance(stack[1], ts.Switchboard) and stack[1].in_grid == (30, 30, 1)
     exp = experiment("task=pong", "task.image_size=30", "task.time_frame=true", "features=hsfa")
     assert make_stack(exp)[1].channels_first
+    top = make_stack(experiment("task=pong", "task.image_size=30", "features=hsfa_lags"))[-1]
+    assert (top.lags, top.lag_outputs) == ((10, 20, 40), 8)  # the tie-break among the policy's 8
     with pytest.raises(ConfigError, match="features.source"):
         experiment("task=pong", "features=hsfa", "features.source=driving_force")
     with pytest.raises(ConfigError, match="features.stack.features"):
         experiment("task=pong", "features=hsfa", "features.stack.features=[[8]]")
+    with pytest.raises(ConfigError, match="features.stack.top_lag_outputs"):
+        experiment("task=pong", "features=hsfa", "features.stack.top_lag_outputs=4")
 
 
 #: a little noise keeps the small test fits well conditioned (float32 comparisons)

@@ -26,6 +26,8 @@ from .fitting import run_layers
 from .layers import SFA, FieldSFA, JoinFields, Noise, PolynomialExpansion, Switchboard
 from .layers.arguments import (
     check_int,
+    check_lag_outputs,
+    check_lags,
     check_matmul_dtype,
     check_nonnegative,
     check_positive,
@@ -198,6 +200,8 @@ def hsfa_stack(
     weights: str = "pooled",
     channels_first: bool = False,
     matmul_dtype: str = "float32",
+    top_lags: Sequence[int] = (),
+    top_lag_outputs: int | None = None,
 ) -> HierarchicalSFA:
     """The hierarchical SFA network for flat ``(..., T, H*W*C)`` frames of ``image_shape``
     ((H, W), or (H, W, C); ``channels_first=True``: (C, H, W), as a time frame gives):
@@ -232,6 +236,14 @@ def hsfa_stack(
     the top's SFAs use float64 (their inputs are small, and their rank decisions on
     560 quadratic terms need it).
 
+    ``top_lags`` (with ``top_lag_outputs``) are the last SFA's ``lags`` (`SFA`): its
+    ``top_lag_outputs`` slowest outputs rotated among themselves by their lagged
+    covariances. Several of the network's slowest outputs are about equally slow, so SFA's
+    basis among them is nearly arbitrary; within their span (and their total slowness) the
+    lags choose outputs that change on different time scales: on Pong the ball's x and y
+    and the paddle come out cleaner (docs/results.md, "Hierarchical SFA", session 23).
+    Empty (the default): MDP's hinet network, level for level.
+
     Args:
         image_shape: ``(H, W)`` or ``(H, W, C)`` of the frames.
         seed: seed of the noise layers (the i-th uses seed + i).
@@ -252,6 +264,8 @@ def hsfa_stack(
         weights: ``"pooled"``, ``"field_means"`` or ``"separate"`` (above).
         channels_first: the frames are ``(C, H, W)`` flattened.
         matmul_dtype: ``"float32"`` or ``"float64"``, the field SFAs' chunk products.
+        top_lags: the last SFA's tie-breaking lags (distinct ints >= 2); empty: none.
+        top_lag_outputs: how many of its slowest outputs they rotate; None: all.
 
     Returns:
         An unfitted `HierarchicalSFA`, ``(..., T, H*W*C)`` -> ``(..., T, out_features)``.
@@ -289,6 +303,8 @@ def hsfa_stack(
     dtype = check_matmul_dtype(owner, "matmul_dtype", matmul_dtype)
     if weights not in FIELD_WEIGHTS:
         raise ArgumentError(owner, "weights", weights, f"must be one of {FIELD_WEIGHTS}")
+    lags = check_lags(owner, top_lags, "top_lags")
+    lag_outputs = check_lag_outputs(owner, top_lag_outputs, lags, "top_lag_outputs")
     shape = tuple(image_shape)
     if channels_first:
         if len(shape) != 3:
@@ -338,4 +354,8 @@ def hsfa_stack(
     for _ in range(top_layers - 1):
         mods += [*cut(), noise(top_noise_std), PolynomialExpansion(degree)]
         mods += [sfa(out_features, fields=False)]
+    if lags:
+        mods[-1] = SFA(
+            out_features, clip=True, matmul_dtype=torch.float64, lags=lags, lag_outputs=lag_outputs
+        )
     return HierarchicalSFA(*mods)

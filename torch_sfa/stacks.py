@@ -17,6 +17,7 @@ from .layers import PCA, SFA, FastICA, Noise, PolynomialExpansion
 from .layers.arguments import (
     check_choice,
     check_int,
+    check_lag_outputs,
     check_lags,
     check_matmul_dtype,
     check_nonnegative,
@@ -51,6 +52,7 @@ def sfa_stack(
     input_noise_relative: Relative | bool = INPUT_NOISE_RELATIVE,
     matmul_dtype: str = "float32",
     top_lags: Sequence[int] = (),
+    top_lag_outputs: int | None = None,
 ) -> nn.Sequential:
     """Noise -> SFA(out) -> [Noise -> PolynomialExpansion(degree) -> SFA(out)] x (layers-1).
 
@@ -77,6 +79,8 @@ def sfa_stack(
         top_lags: the last SFA layer's ``lags`` (`SFA`): its outputs rotated among
             themselves so that equally slow ones are split by their lagged covariances
             (cart-pole: the pole's angle, mixed into several outputs otherwise); empty: none.
+        top_lag_outputs: how many of the last SFA's slowest outputs the lags rotate (its
+            ``lag_outputs``); None: all.
 
     Returns:
         An unfitted ``nn.Sequential`` mapping ``(..., T, D)`` to ``(..., T, out_features)``.
@@ -109,9 +113,16 @@ def sfa_stack(
     )
     dtype = check_matmul_dtype("sfa_stack", "matmul_dtype", matmul_dtype)
     lags = check_lags("sfa_stack", top_lags, "top_lags")
+    lag_outputs = check_lag_outputs("sfa_stack", top_lag_outputs, lags, "top_lag_outputs")
     stack = settings.build(lambda: SFA(settings.out_features, clip=True, matmul_dtype=dtype))
     if lags:
-        stack[-1] = SFA(settings.out_features, clip=True, matmul_dtype=dtype, lags=lags)
+        stack[-1] = SFA(
+            settings.out_features,
+            clip=True,
+            matmul_dtype=dtype,
+            lags=lags,
+            lag_outputs=lag_outputs,
+        )
     return stack
 
 

@@ -52,6 +52,7 @@ SFA_STACK = [
     ("matmul_dtype", torch.float16),
     ("top_lags", (1,)),
     ("top_lags", 20),
+    ("top_lag_outputs", 4),
 ]
 
 
@@ -73,6 +74,9 @@ def test_sfa_stack_top_lags_reach_only_the_last_sfa():
     lags = [m.lags for m in stack if isinstance(m, SFA)]
     assert lags == [(), (), (10, 20, 40)]
     assert stack[-1].matmul_dtype == torch.float64 and stack[-1].clip
+    assert stack[-1].lag_outputs is None
+    stack = sfa_stack(layers=2, top_lags=[10], top_lag_outputs=6)
+    assert (stack[-1].lags, stack[-1].lag_outputs) == ((10,), 6)
     assert all(m.lags == () for m in sfa_stack(layers=3) if isinstance(m, SFA))
 
 

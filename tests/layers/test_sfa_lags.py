@@ -144,3 +144,40 @@ def test_sequences_shorter_than_a_lag_are_an_error_naming_it():
     x = torch.randn(8, 10, 3, dtype=torch.float64)
     with pytest.raises(ValueError, match=r"SFA: no pairs of samples at lags \[12\]"):
         torch_sfa.SFA(2, lags=(3, 12)).fit(x)
+
+
+def test_lag_outputs_rotate_only_the_slowest_outputs():
+    """Two mixed pairs of equally slow sources, one pair slower than the other: with
+    ``lag_outputs=2`` only the slower pair is split, and the faster pair's outputs are
+    plain SFA's to the bit; without it both pairs are split."""
+    slow, slow_sources = _equally_slow(flip=20, seed=0)
+    fast, fast_sources = _equally_slow(flip=6, seed=3)
+    x = torch.cat((slow[..., :2], fast), -1)  # 2 slow, 2 faster, 1 sinusoid
+    plain = torch_sfa.SFA(4).fit(x)
+    head = torch_sfa.SFA(4, lags=(6, 20), lag_outputs=2).fit(x)
+    both = torch_sfa.SFA(4, lags=(6, 20)).fit(x)
+
+    def split(layer: torch_sfa.SFA, cols: slice, sources: torch.Tensor) -> float:
+        y = layer(x)[0, :, cols]
+        r = torch.tensor([[abs(_corr(y[:, i], sources[:, j])) for j in range(2)] for i in range(2)])
+        return float(r.max(1).values.min())
+
+    assert split(plain, slice(0, 2), slow_sources) < 0.99  # SFA leaves both pairs mixed
+    assert split(head, slice(0, 2), slow_sources) > 0.99
+    assert torch.equal(head.projection[:, 2:], plain.projection[:, 2:])
+    torch.testing.assert_close(head.delta[2:], plain.delta[2:], rtol=1e-9, atol=0)
+    assert split(plain, slice(2, 4), fast_sources) < 0.99  # the faster pair stays mixed
+    assert split(both, slice(2, 4), fast_sources) > 0.99  # unless every output is rotated
+    assert bool((head.delta[1:] >= head.delta[:-1]).all())
+    assert "lag_outputs=2" in repr(head)
+
+
+@pytest.mark.parametrize("lag_outputs", [1, 0, 2.5, True, "3"])
+def test_bad_lag_outputs_are_refused_naming_the_argument(lag_outputs):
+    with pytest.raises(ArgumentError, match="lag_outputs"):
+        torch_sfa.SFA(4, lags=(5,), lag_outputs=lag_outputs)
+
+
+def test_lag_outputs_without_lags_are_refused():
+    with pytest.raises(ArgumentError, match="lag_outputs.*needs lags"):
+        torch_sfa.SFA(4, lag_outputs=2)

@@ -103,3 +103,17 @@ def check_lags(owner: str, value: Any, name: str = "lags") -> tuple[int, ...]:
     if not all(_is_int(v) and v >= 2 for v in value) or len(set(value)) != len(value):
         raise ArgumentError(owner, name, value, "must be distinct ints >= 2")
     return tuple(sorted(int(v) for v in value))
+
+
+def check_lag_outputs(
+    owner: str, value: Any, lags: Sequence[int], name: str = "lag_outputs"
+) -> int | None:
+    """How many slowest outputs the tie-breaking lags rotate: an int >= 2 (one output has
+    nothing to rotate with), or None for all; given without lags it would do nothing."""
+    if value is None:
+        return None
+    if not _is_int(value) or value < 2:
+        raise ArgumentError(owner, name, value, "must be an int >= 2 or None")
+    if not lags:
+        raise ArgumentError(owner, name, value, "needs lags: without them nothing is rotated")
+    return int(value)

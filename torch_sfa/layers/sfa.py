@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from .arguments import check_lags
+from .arguments import check_lag_outputs, check_lags
 from .base import FitStats, ProjectionLayer
 from .lags import LaggedMoments, tie_break
 from .linalg import (
@@ -73,7 +73,9 @@ class SFA(ProjectionLayer):
     their difference covariance and their covariances at those lags (`torch_sfa.layers.lags`:
     TDSEP's criterion in the slow subspace, as Blaschke, Zito & Wiskott's independent SFA).
     The outputs stay white and span the same subspace; ``delta`` is then each rotated
-    output's mean squared difference, sorted ascending.
+    output's mean squared difference, sorted ascending. ``lag_outputs`` limits the rotation
+    to that many slowest outputs (the ones a policy reads, say), leaving the rest as SFA
+    gives them.
 
     ``out_features`` larger than the usable rank is an error, unless ``clip=True`` makes it
     an upper bound (the thesis stack asks 32 features of a 25-pixel 5x5 image).
@@ -101,6 +103,8 @@ class SFA(ProjectionLayer):
             ``torch.float32``; their sums are float64 either way.
         lags: time lags (distinct ints >= 2) whose covariances choose the basis of the
             kept outputs (above); empty: SFA's own basis.
+        lag_outputs: rotate only this many slowest outputs by the lags; None: all kept.
+            Needs ``lags``.
 
     Shapes:
         input ``(..., T, D)`` to fit (T >= 2 per chunk) and ``(..., D)`` to forward;
@@ -137,10 +141,12 @@ class SFA(ProjectionLayer):
         rank_tol: float = 1e-10,
         matmul_dtype: torch.dtype = torch.float64,
         lags: Sequence[int] = (),
+        lag_outputs: int | None = None,
     ) -> None:
         super().__init__(out_features, clip=clip, rank_tol=rank_tol)
         self._use_products(matmul_dtype)
         self.lags = check_lags(type(self).__name__, lags)
+        self.lag_outputs = check_lag_outputs(type(self).__name__, lag_outputs, self.lags)
 
     @property
     def pencil_tol(self) -> float:
@@ -210,7 +216,8 @@ class SFA(ProjectionLayer):
 
     def extra_repr(self) -> str:
         lags = f", lags={self.lags}" if self.lags else ""
-        return super().extra_repr() + lags
+        among = f", lag_outputs={self.lag_outputs}" if self.lag_outputs is not None else ""
+        return super().extra_repr() + lags + among
 
     def _solve(self) -> None:
         self._solve_from(*self._moments())
@@ -234,7 +241,7 @@ class SFA(ProjectionLayer):
         lagged = getattr(self._stats, "lagged", None)
         if lagged is not None:
             covs = lagged.covariances(mean, name)
-            directions, dvals = tie_break(directions, dcov, covs)
+            directions, dvals = tie_break(directions, dcov, covs, self.lag_outputs)
         self.mean = mean
         self.projection = fix_signs(directions)
         self.delta = dvals.clamp_min(0)
