@@ -5,6 +5,8 @@ import torch
 
 from torch_sfa.envs import AimedWalk, CartPole, Pong, RandomWalk, collect
 from torch_sfa.envs import pong as P
+from torch_sfa.envs.balancing_walk import BalancingWalk
+from torch_sfa.errors import ArgumentError
 
 
 def _random_states(n: int, seed: int) -> P.PongState:
@@ -118,3 +120,55 @@ def test_bad_settings_are_rejected(kwargs):
 def test_aiming_needs_pong():
     with pytest.raises(TypeError, match="AimedWalk.*CartPole"):
         collect(CartPole(2, seed=0), 3, AimedWalk(RandomWalk(seed=0)), seed=0)
+
+
+def test_just_in_time_aims_from_the_last_step_that_still_reaches_the_target():
+    from torch_sfa.envs.aimed_walk import just_in_time
+
+    steps = torch.tensor([10.0, 10.0, 10.0, 3.0])
+    gap = torch.tensor([50.0, -50.0, 20.0, 0.0])  # speed 5: 10, 10, 4 and 0 steps of travel
+    assert just_in_time(steps, gap, 5.0, 0.0).tolist() == [True, True, False, False]
+    assert just_in_time(steps, gap, 5.0, 3.0).tolist() == [True, True, False, True]
+
+
+def test_aiming_just_in_time_returns_every_ball_and_wanders_before():
+    """With aim_lead the walk still returns every ball on Pong easy, but follows the random
+    walk until the last steps of an approach, so its paddle is less tied to the ball's y
+    than when aiming for the whole approach."""
+
+    def walk_data(lead):
+        walk = AimedWalk(RandomWalk(seed=1), aim_prob=1.0, aim_spread=10.0, aim_lead=lead, seed=2)
+        return collect(Pong(32, 5, seed=0), 400, walk, seed=0)
+
+    late, whole = walk_data(2.0), walk_data(None)
+    last_steps = late.rewards[:, :-1][late.episode_starts[:, 1:]]
+    assert last_steps.numel() >= 32 and torch.all(last_steps == 1)  # every episode: 10 hits
+    plain = collect(Pong(32, 5, seed=0), 400, RandomWalk(seed=1), seed=0)
+    same = (late.actions == plain.actions).float().mean()
+    assert float(same) > (whole.actions == plain.actions).float().mean() + 0.1
+
+    def r_paddle_ball_y(d):
+        y, paddle = (d.driving_force[..., i].flatten() for i in (1, 4))
+        return float(torch.corrcoef(torch.stack((y, paddle)))[0, 1])
+
+    assert abs(r_paddle_ball_y(late)) < abs(r_paddle_ball_y(whole))
+
+
+def test_no_lead_is_the_whole_approach_bitwise():
+    def actions(walk):
+        return collect(Pong(8, 5, seed=3), 200, walk, seed=3).actions
+
+    whole = actions(AimedWalk(RandomWalk(seed=4), aim_prob=0.5, seed=5))
+    assert torch.equal(
+        actions(AimedWalk(RandomWalk(seed=4), aim_prob=0.5, aim_lead=None, seed=5)), whole
+    )
+    late = actions(AimedWalk(RandomWalk(seed=4), aim_prob=0.5, aim_lead=1.0, seed=5))
+    assert not torch.equal(late, whole)
+
+
+@pytest.mark.parametrize("lead", [-1.0, float("inf"), "2", True])
+def test_bad_leads_are_refused_naming_the_argument(lead):
+    with pytest.raises(ArgumentError, match="AimedWalk: aim_lead"):
+        AimedWalk(RandomWalk(), aim_lead=lead)
+    with pytest.raises(ArgumentError, match="BalancingWalk: aim_lead"):
+        BalancingWalk(RandomWalk(), aim_lead=2.0)

@@ -127,3 +127,32 @@ def test_aimed_walk_goes_where_the_ball_crosses_the_paddle_face():
     assert lo < 132.0 < hi
     target = 132.0 - PADDLE_TO_BALL
     torch.testing.assert_close(action, torch.tensor([(paddle - target) / 10.0]))
+
+
+def test_aimed_walk_with_a_lead_waits_until_the_paddle_must_move():
+    """aim_lead: the ball is 22.25 steps from the face and the paddle 5 RAM pixels (half an
+    action) from the target, so with a lead of 0 the walk keeps the random walk's action,
+    and with a lead of 30 it aims."""
+    from types import SimpleNamespace
+
+    from torch_sfa.envs.ale_aimed_walk import AleAimedWalk
+    from torch_sfa.envs.ale_pong import DRIVING_FORCE_NAMES, PADDLE_TO_BALL
+
+    env = SimpleNamespace(driving_force_names=DRIVING_FORCE_NAMES, num_envs=1)
+    env.device, env.dtype = torch.device("cpu"), torch.float32
+    paddle = 132.0 - PADDLE_TO_BALL + 5.0
+
+    def last_action(lead, walk_seed):
+        walk = AleAimedWalk(
+            RandomWalk(seed=walk_seed), aim_prob=1.0, aim_spread=0.0, aim_lead=lead, seed=1
+        )
+        for x, y in ((96.0, 92.0), (100.0, 100.0)):  # as in the crossing test: target 125
+            env.driving_force = torch.tensor([[x, y, paddle, 100.0, 1.0]])
+            action = walk(torch.zeros(1, 4), env)
+        return action
+
+    torch.testing.assert_close(last_action(30.0, 0), torch.tensor([0.5]))
+    plain = RandomWalk(seed=0)
+    for _ in range(2):
+        expected = plain(torch.zeros(1, 4), env)
+    torch.testing.assert_close(last_action(0.0, 0), expected)

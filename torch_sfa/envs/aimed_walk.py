@@ -10,10 +10,15 @@ coming back) are among them. ``AimedWalk`` keeps the random walk's paddle motion
 but on a fraction ``aim_prob`` of the ball's approaches it steers the paddle to
 where the ball will cross the paddle face, off by a random ``aim_spread`` so hits
 land all along the paddle. Between aimed approaches the paddle wanders as before,
-so the paddle stays only weakly correlated with the ball (r about 0.2).
+so the paddle stays only weakly correlated with the ball (r about 0.2). With
+``aim_lead`` the paddle aims just in time: only from the step at which it must start
+moving to get there (its distance over its speed) plus ``aim_lead`` steps, so it wanders
+for most of an aimed approach too (`just_in_time`).
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import torch
 from torch import Tensor
@@ -41,6 +46,9 @@ class AimedWalk:
         walk: the `RandomWalk` used while not aiming.
         aim_prob: the share of approaches it aims at, in [0, 1].
         aim_spread: the largest aiming offset, in Pong units.
+        aim_lead: aim only in the last steps of an approach: while the ball's steps to
+            the paddle face are at most the paddle's steps to the target plus this many
+            (`just_in_time`); None: the whole approach.
         seed: seed of the aiming draws.
     """
 
@@ -50,11 +58,13 @@ class AimedWalk:
         *,
         aim_prob: float = 0.2,
         aim_spread: float = 10.0,
+        aim_lead: float | None = None,
         seed: int | None = None,
     ) -> None:
         check_number("AimedWalk", "aim_prob", aim_prob, maximum=1.0)
         check_number("AimedWalk", "aim_spread", aim_spread)
         self.walk, self.aim_prob, self.aim_spread, self.seed = walk, aim_prob, aim_spread, seed
+        self.aim_lead = check_lead("AimedWalk", aim_lead)
         self.generator: torch.Generator | None = None
         self.aiming: Tensor | None = None
         self.offset: Tensor | None = None
@@ -84,5 +94,23 @@ class AimedWalk:
         self.offset = torch.where(new_approach, (2.0 * spread - 1.0) * self.aim_spread, self.offset)
         self.was_approaching = approaching
         target = intercept_y(state, p) + self.offset
-        aimed = ((target - state.paddle_y) / max(p.paddle_speed, 1e-9)).clamp(-1.0, 1.0)
-        return torch.where(approaching & self.aiming, aimed.to(action.dtype), action)
+        speed = max(p.paddle_speed, 1e-9)
+        aimed = ((target - state.paddle_y) / speed).clamp(-1.0, 1.0)
+        aiming = approaching & self.aiming
+        if self.aim_lead is not None:
+            steps = (state.ball_x - p.x_paddle) / max(p.ball_speed, 1e-9) / state.dir_x.abs()
+            gap = target - state.paddle_y
+            aiming = aiming & just_in_time(steps, gap, speed, self.aim_lead)
+        return torch.where(aiming, aimed.to(action.dtype), action)
+
+
+def check_lead(owner: str, aim_lead: Any) -> float | None:
+    """``aim_lead``: None (aim for the whole approach) or a finite number >= 0."""
+    return None if aim_lead is None else check_number(owner, "aim_lead", aim_lead)
+
+
+def just_in_time(steps: Tensor, gap: Tensor, speed: float, lead: float) -> Tensor:
+    """Whether to aim now: the ball reaches the paddle face in ``steps`` agent steps, the
+    paddle is ``gap`` from its target and moves at most ``speed`` per step, so it must be
+    moving by ``steps = |gap| / speed``; ``lead`` steps earlier than that."""
+    return steps <= gap.abs() / speed + lead

@@ -7,7 +7,8 @@ will cross its face (extrapolated from the ball's last step, reflected at the wa
 ``AimedWalk`` does with `pong.intercept_y`) + a random offset in ``[-aim_spread,
 aim_spread]`` pixels, so rallies come into the data; between them the paddle wanders as
 the random walk drives it (docs/results.md has what it buys). Going to the crossing
-point, not following the ball, keeps the paddle's height apart from the ball's.
+point, not following the ball, keeps the paddle's height apart from the ball's; with
+``aim_lead`` (as `AimedWalk`'s) it goes there just in time and wanders before.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from torch import Tensor
 
 from torch_sfa.seeding import seeded_generator
 
+from .aimed_walk import check_lead, just_in_time
 from .ale_pong import (
     DRIVING_FORCE_NAMES,
     PADDLE_FACE_X,
@@ -42,8 +44,10 @@ class AleAimedWalk:
     approach ends, where ``crossing`` is the ball's y at ``PADDLE_FACE_X`` if it keeps its
     last step's velocity, folded into ``WALLS_Y``: action
     ``clamp((paddle - target) / PIXELS_PER_ACTION, -1, 1)`` (up is positive; the paddle's
-    RAM y is its top, ``PADDLE_TO_BALL`` pixels above the line of a centred ball). Holds
-    its own generator."""
+    RAM y is its top, ``PADDLE_TO_BALL`` pixels above the line of a centred ball). With
+    ``aim_lead``, only while the ball's steps to the face are at most
+    ``|paddle - target| / PIXELS_PER_ACTION + aim_lead`` (`just_in_time`). Holds its own
+    generator."""
 
     def __init__(
         self,
@@ -51,11 +55,13 @@ class AleAimedWalk:
         *,
         aim_prob: float = 0.2,
         aim_spread: float = 8.0,
+        aim_lead: float | None = None,
         seed: int | None = None,
     ) -> None:
         check_number("AleAimedWalk", "aim_prob", aim_prob, maximum=1.0)
         check_number("AleAimedWalk", "aim_spread", aim_spread)
         self.walk, self.aim_prob, self.aim_spread, self.seed = walk, aim_prob, aim_spread, seed
+        self.aim_lead = check_lead("AleAimedWalk", aim_lead)
         self.generator: torch.Generator | None = None
         self.aiming: Tensor | None = None
         self.offset: Tensor | None = None
@@ -100,5 +106,9 @@ class AleAimedWalk:
         self.last_x = torch.where(in_play, x, torch.full_like(x, float("inf")))
         self.last_y = y
         target = crossing - PADDLE_TO_BALL + self.offset
-        aimed = ((force[:, _COL["paddle_y"]] - target) / PIXELS_PER_ACTION).clamp(-1.0, 1.0)
-        return torch.where(self.aiming, aimed, action)
+        gap = force[:, _COL["paddle_y"]] - target
+        aimed = (gap / PIXELS_PER_ACTION).clamp(-1.0, 1.0)
+        aiming = self.aiming
+        if self.aim_lead is not None:
+            aiming = aiming & just_in_time(steps, gap, PIXELS_PER_ACTION, self.aim_lead)
+        return torch.where(aiming, aimed, action)

@@ -17,6 +17,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+from torch_sfa.errors import ArgumentError
 from torch_sfa.seeding import seeded_generator
 
 from .base import VectorEnv
@@ -47,6 +48,7 @@ class BalancingWalk:
         walk: the `RandomWalk` used while not balancing, and as the push while balancing.
         aim_prob: the share of episodes it balances, in [0, 1].
         aim_spread: the scale of the random walk's push while balancing (0: none).
+        aim_lead: must be None (the Pong walks' key; cart-pole has no approaches).
         seed: seed of the per-episode draws.
     """
 
@@ -56,10 +58,15 @@ class BalancingWalk:
         *,
         aim_prob: float = 0.0,
         aim_spread: float = 1.0,
+        aim_lead: float | None = None,
         seed: int | None = None,
     ) -> None:
         check_number("BalancingWalk", "aim_prob", aim_prob, maximum=1.0)
         check_number("BalancingWalk", "aim_spread", aim_spread)
+        if aim_lead is not None:  # a walk key of the Pong walks (the config shares the keys)
+            raise ArgumentError(
+                "BalancingWalk", "aim_lead", aim_lead, "must be null: cart-pole has no approaches"
+            )
         self.walk, self.aim_prob, self.aim_spread, self.seed = walk, aim_prob, aim_spread, seed
         self.generator: torch.Generator | None = None
         self.balancing: Tensor | None = None
