@@ -54,3 +54,19 @@ def test_ale_pong_rl_preset_is_the_measured_recipe_for_every_input(features):
     extra = [] if features == "sfa_linear" else [f"features={features}"]
     assert compose_cfg(["experiment=ale_pong_rl", *extra]) == expected
     assert expected.features.name == features and expected.task.name == "ale_pong"
+
+
+def test_ale_pong_features_preset_is_the_measured_recipe():
+    """experiment=ale_pong_features composes to the config of docs/results.md's session-23
+    sweep (the just-in-time walk, linear SFA with the tie-break among 16), key for key."""
+    measured = ["task=ale_pong", "task.walk.aim_prob=1.0", "task.walk.aim_lead=2"]
+    measured += ["features=sfa_linear", "features.stack.top_lags=[5,10,20]"]
+    measured += ["features.stack.top_lag_outputs=16", "rl.runs=1", "rl.episodes=10"]
+    assert compose_cfg(["experiment=ale_pong_features"]) == compose_cfg(measured)
+    pytest.importorskip("ale_py", reason='needs the atari extra: pip install -e ".[atari]"')
+    from torch_sfa.experiment.sfa_phase import make_stack
+
+    exp = build(compose_cfg(["experiment=ale_pong_features", "paths.output_dir=unused"]))
+    assert exp.task.walk.aimed["aim_prob"] == 1.0 and exp.task.walk.aimed["aim_lead"] == 2.0
+    top = make_stack(exp)[-1]
+    assert (top.lags, top.lag_outputs) == ((5, 10, 20), 16)
