@@ -104,6 +104,7 @@ def test_pong_hard_is_pong_with_the_slow_paddle_and_its_walk():
         "retarget_prob": 0.05,
         "aim_prob": 0.0,
         "aim_spread": 10.0,
+        "aim_lead": None,
     }
     assert dict(easy.walk) == {
         "rate": 1.0,
@@ -111,6 +112,7 @@ def test_pong_hard_is_pong_with_the_slow_paddle_and_its_walk():
         "retarget_prob": 0.2,
         "aim_prob": 0.2,
         "aim_spread": 10.0,
+        "aim_lead": None,
     }
 
 
