@@ -315,6 +315,33 @@ def best_corr(y: torch.Tensor, force: torch.Tensor) -> list[float]:
     return [abs(float(corr[names.index(f)])) for f in FORCES]
 
 
+def measured(
+    model: torch.nn.Module,
+    x: torch.Tensor,
+    starts: torch.Tensor,
+    xt: torch.Tensor,
+    force: torch.Tensor,
+    repeats: int,
+) -> list[float]:
+    """[fit seconds, forward frames/s on xt, best |corr| with each of FORCES] of ``model``
+    fitted on ``x``."""
+    t_fit = timed(xt.device, lambda: ts.fit(model, x, episode_starts=starts))
+    fps = forward_fps(model, xt, repeats)
+    with torch.inference_mode():
+        return [t_fit, fps, *best_corr(model(xt).cpu(), force)]
+
+
+def figure_cells(figures: Sequence[float]) -> list[str]:
+    """`measured`'s figures (or MDP's, in the same order) as table cells."""
+    return [f"{figures[0]:.2f}", f"{figures[1]:,.0f}", *[f"{c:.3f}" for c in figures[2:]]]
+
+
+def ratios(ours: Sequence[float], mdp: Sequence[float]) -> list[float]:
+    """MDP/ours for the fit seconds, ours/MDP for the rest (so > 1 is ours better)."""
+    rest = [o / m for o, m in zip(ours[1:], mdp[1:], strict=True)]
+    return [mdp[0] / ours[0], *rest]
+
+
 def compare(
     args: argparse.Namespace, device: torch.device
 ) -> tuple[list[list[str]], str, list[list[str]]]:
@@ -335,23 +362,14 @@ def compare(
     force = test.driving_force.reshape(-1, test.driving_force.shape[-1])
     model = stack(size, device, args.weights)
     starts = train.starts.to(device)
-    t_fit = timed(device, lambda: ts.fit(model, x, episode_starts=starts))
-    fps = forward_fps(model, xt.to(device), args.repeats)
-    with torch.inference_mode():
-        ours_corr = best_corr(model(xt.to(device)).cpu(), force)
-    said = " -> ".join(f"{lv.in_grid[0]}" for lv in plan) + f" -> {plan[-1].out_grid[0]}"
-    cells = [[f"{t_fit:.2f}"], [f"{fps:,.0f}"], *[[f"{c:.3f}"] for c in ours_corr]]
+    networks = [measured(model, x, starts, xt.to(device), force, args.repeats)]
     if args.top_lags:  # the same network, its last SFA breaking ties by lagged covariances
         lags = {"top_lags": args.top_lags, "top_lag_outputs": args.top_lag_outputs}
         tied = stack(size, device, args.weights, **lags)
-        t_tied = timed(device, lambda: ts.fit(tied, x, episode_starts=starts))
-        fps_tied = forward_fps(tied, xt.to(device), args.repeats)
-        with torch.inference_mode():
-            tied_corr = best_corr(tied(xt.to(device)).cpu(), force)
+        networks.append(measured(tied, x, starts, xt.to(device), force, args.repeats))
         del tied
-        tied_cells = [f"{t_tied:.2f}", f"{fps_tied:,.0f}", *[f"{c:.3f}" for c in tied_corr]]
-        for row, c in zip(cells, tied_cells, strict=True):
-            row.append(c)
+    said = " -> ".join(f"{lv.in_grid[0]}" for lv in plan) + f" -> {plan[-1].out_grid[0]}"
+    cells = [list(row) for row in zip(*map(figure_cells, networks), strict=True)]
     levels: list[list[str]] = []
     if args.levels and args.mdp_python:
         exact = stack(size, device, "pooled", matmul_dtype="float64")
@@ -379,17 +397,11 @@ def compare(
         mdp_fps = len(xt) / res["forward"]
         mdp_corr = best_corr(torch.from_numpy(arrays["out"]), force)
         said += f" (MDP's fit without the {res['single']} one-frame episode segments)"
-        ratios = [res["fit"] / t_fit, fps / mdp_fps] + [
-            c / m for c, m in zip(ours_corr, mdp_corr, strict=True)
-        ]
-        mdp_cells = [f"{res['fit']:.2f}", f"{mdp_fps:,.0f}", *[f"{c:.3f}" for c in mdp_corr]]
-        for row, m, r in zip(cells, mdp_cells, ratios, strict=True):
-            row += [m, f"{r:.2f}"]
-        if args.top_lags:
-            tied_ratios = [res["fit"] / t_tied, fps_tied / mdp_fps] + [
-                c / m for c, m in zip(tied_corr, mdp_corr, strict=True)
-            ]
-            for row, r in zip(cells, tied_ratios, strict=True):
+        mdp = [res["fit"], mdp_fps, *mdp_corr]
+        for row, m in zip(cells, figure_cells(mdp), strict=True):
+            row.append(m)
+        for ours in networks:  # ratio columns in the order of our columns
+            for row, r in zip(cells, ratios(ours, mdp), strict=True):
                 row.append(f"{r:.2f}")
         if args.levels:
             mdp_levels = [arrays[f"level{i}"] for i in range(len(plan))]

@@ -325,12 +325,12 @@ def hsfa_stack(
         i = next(count)
         return Noise(std, relative="feature", seed=None if seed is None else seed + i)
 
-    def sfa(k: int, fields: bool = True) -> nn.Module:
+    def sfa(k: int, fields: bool = True, **top: object) -> nn.Module:
         if fields and weights == "pooled":  # one mean and covariance over all positions
             return SFA(k, clip=True, matmul_dtype=dtype)
         if fields:  # per-field means; one projection or one per field
             return FieldSFA(k, clip=True, matmul_dtype=dtype, shared=weights == "field_means")
-        return SFA(k, clip=True, matmul_dtype=torch.float64)  # the top: small, exact
+        return SFA(k, clip=True, matmul_dtype=torch.float64, **top)  # the top: small, exact
 
     def cut() -> list[nn.Module]:
         return [] if cutoff is None else [nn.Hardtanh(-cutoff, cutoff)]
@@ -355,7 +355,5 @@ def hsfa_stack(
         mods += [*cut(), noise(top_noise_std), PolynomialExpansion(degree)]
         mods += [sfa(out_features, fields=False)]
     if lags:
-        mods[-1] = SFA(
-            out_features, clip=True, matmul_dtype=torch.float64, lags=lags, lag_outputs=lag_outputs
-        )
+        mods[-1] = sfa(out_features, fields=False, lags=lags, lag_outputs=lag_outputs)
     return HierarchicalSFA(*mods)

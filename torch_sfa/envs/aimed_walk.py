@@ -28,7 +28,7 @@ from torch_sfa.seeding import seeded_generator
 from .base import VectorEnv
 from .checks import check_dynamics, check_number
 from .collect import RandomWalk
-from .pong import PONG, intercept_y
+from .pong import PONG, intercept_y, steps_to_face
 
 
 class AimedWalk:
@@ -98,9 +98,8 @@ class AimedWalk:
         aimed = ((target - state.paddle_y) / speed).clamp(-1.0, 1.0)
         aiming = approaching & self.aiming
         if self.aim_lead is not None:
-            steps = (state.ball_x - p.x_paddle) / max(p.ball_speed, 1e-9) / state.dir_x.abs()
             gap = target - state.paddle_y
-            aiming = aiming & just_in_time(steps, gap, speed, self.aim_lead)
+            aiming = aiming & just_in_time(steps_to_face(state, p), gap, speed, self.aim_lead)
         return torch.where(aiming, aimed.to(action.dtype), action)
 
 

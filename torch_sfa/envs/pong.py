@@ -128,14 +128,19 @@ def intercept_y(state: PongState, params: PongParams) -> Tensor:
     right wall. Top and bottom walls reflect on the way (``fold``). ``step_state`` decides
     hits with it, so a paddle centred here hits the ball.
     """
+    vy = state.dir_y * params.ball_speed
+    y, _ = fold(state.ball_y + steps_to_face(state, params) * vy, params.y_min, params.y_max)
+    return y
+
+
+def steps_to_face(state: PongState, params: PongParams) -> Tensor:
+    """``(B,)``: the steps until the ball's centre next reaches the paddle face (directly when
+    heading left, else after the right wall), if no paddle moves."""
     p = params
     vx = state.dir_x * p.ball_speed
-    vy = state.dir_y * p.ball_speed
     to_face = state.ball_x - p.x_paddle
     path_x = torch.where(vx < 0, to_face, 2.0 * (p.x_max - p.x_paddle) - to_face)
-    steps = path_x / vx.abs().clamp(min=1e-9)
-    y, _ = fold(state.ball_y + steps * vy, p.y_min, p.y_max)
-    return y
+    return path_x / vx.abs().clamp(min=1e-9)
 
 
 def driving_force(state: PongState) -> Tensor:

@@ -120,22 +120,17 @@ def _rotate(a: np.ndarray, p: int, q: int, c: float, s: float) -> None:
     a[..., q] = c * a[..., q] - s * ap
 
 
-def tie_break(
-    directions: Tensor, dcov: Tensor, lagged: Tensor, among: int | None = None
-) -> tuple[Tensor, Tensor]:
+def tie_break(directions: Tensor, dcov: Tensor, lagged: Tensor) -> tuple[Tensor, Tensor]:
     """SFA's kept directions (D, K) rotated among themselves to diagonalize jointly the
     outputs' difference covariance (from ``dcov``, (D, D)) and their lagged covariances
     (from ``lagged``, (L, D, D)); returns (directions, delta) sorted by delta ascending,
-    where delta[j] is output j's mean squared one-step difference. ``among``: only the
-    ``among`` slowest directions are rotated and the rest kept (None: all K). The rotated
-    ones' deltas stay within the range of theirs before, so the order holds."""
-    m = directions.shape[1] if among is None else min(among, directions.shape[1])
-    head, rest = directions[:, :m], directions[:, m:]
-    out_d = symmetric_part(head.T @ dcov @ head)
-    out_lagged = head.T @ lagged @ head
+    where delta[j] is output j's mean squared one-step difference. The rotated deltas stay
+    within the range of the deltas before, so a caller that rotates only the slowest few
+    directions keeps the order."""
+    out_d = symmetric_part(directions.T @ dcov @ directions)
+    out_lagged = directions.T @ lagged @ directions
     # -dcov/2 is the one-step lagged covariance up to the identity: the same scale as the rest
     v = joint_diagonalizer(torch.cat(((-0.5 * out_d)[None], out_lagged)))
     delta = (v * (out_d @ v)).sum(0)
     order = torch.argsort(delta)
-    rest_delta = (rest * (dcov @ rest)).sum(0)
-    return torch.cat(((head @ v)[:, order], rest), 1), torch.cat((delta[order], rest_delta))
+    return (directions @ v)[:, order], delta[order]

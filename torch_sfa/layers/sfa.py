@@ -239,9 +239,12 @@ class SFA(ProjectionLayer):
         k = output_count(name, self.out_features, sphere.rank, deficit, cov.shape[0], self.clip)
         dvals, directions = sphere.slowest(dcov, k, self.pencil_tol)
         lagged = getattr(self._stats, "lagged", None)
-        if lagged is not None:
+        if lagged is not None:  # rotate the lag_outputs slowest (all by default); keep the rest
             covs = lagged.covariances(mean, name)
-            directions, dvals = tie_break(directions, dcov, covs, self.lag_outputs)
+            m = k if self.lag_outputs is None else min(self.lag_outputs, k)
+            head, head_vals = tie_break(directions[:, :m], dcov, covs)
+            directions = torch.cat((head, directions[:, m:]), 1)
+            dvals = torch.cat((head_vals, dvals[m:]))
         self.mean = mean
         self.projection = fix_signs(directions)
         self.delta = dvals.clamp_min(0)
